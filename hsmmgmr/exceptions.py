@@ -1,0 +1,16 @@
+"""Exceptions and warnings shared by every layer (bottom layer: imports nothing from hsmmgmr)."""
+
+from __future__ import annotations
+
+__all__ = ["ConvergenceWarning", "NotFittedError"]
+
+
+class NotFittedError(ValueError):
+    """An estimator was used before ``fit`` (or ``load``). A ``ValueError`` subclass, so code
+    that caught the old ``ValueError`` keeps working; the message says which method to call."""
+
+
+class ConvergenceWarning(UserWarning):
+    """EM stopped at its iteration limit before the relative change of the total
+    log-likelihood fell below ``tol`` (as scikit-learn's ``ConvergenceWarning``): raise
+    ``n_iter`` or loosen ``tol``, and check ``converged_`` / ``n_iter_`` on the estimator."""
