@@ -49,10 +49,40 @@ import numpy as np
 from jax import lax
 from jax.scipy.special import logsumexp
 
+from hsmmgmr.models import _ffi
 from hsmmgmr.models.params import HSMMParams, HSMMTables
 
 LOG2PI = math.log(2.0 * math.pi)
 _CLIP = 700.0  # exp(700) ~ 1e304: finite; guards the 0 * inf of pathological scalings
+
+
+BACKENDS = ("jax", "ffi")
+
+
+def resolve_backend(backend: str) -> str:
+    """Map a user choice ``"auto" | "jax" | "ffi"`` to the kernel backend that will run.
+
+    ``"auto"`` is ``"ffi"`` when the compiled kernel loads (:func:`._ffi.available`), else
+    ``"jax"``; ``"jax"`` and ``"ffi"`` are returned as they are (``"ffi"`` raises RuntimeError
+    with the reason when the extension is not available). Anything else: ValueError.
+    """
+    if backend == "auto":
+        return "ffi" if _ffi.available() else "jax"
+    _check_backend(backend)
+    return backend
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"backend must be one of {BACKENDS} (or 'auto' through resolve_backend), "
+            f"got {backend!r}"
+        )
+    if backend == "ffi" and not _ffi.available():
+        raise RuntimeError(
+            f"backend='ffi' requested but {_ffi.reason()}; reinstall with a C++17 compiler "
+            "(pip install -e .) or use backend='jax'/'auto'"
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -546,24 +576,36 @@ def _estep_all(params: HSMMParams, Z, lengths, d_max: int):
     return logL, gamma, init, xi, dur, mask
 
 
-@partial(jax.jit, static_argnames=("d_max",))
-def em_step(params: HSMMParams, Z, lengths, reg_diag, min_dur_var, d_max: int, floor=None):
+@partial(jax.jit, static_argnames=("d_max", "backend"))
+def em_step(
+    params: HSMMParams,
+    Z,
+    lengths,
+    reg_diag,
+    min_dur_var,
+    d_max: int,
+    floor=None,
+    backend: str = "jax",
+):
     """One EM iteration: returns (new params, per-demo log-likelihood of the OLD params)."""
+    _check_backend(backend)
     logL, gamma, init, xi, dur, mask = _estep_all(params, Z, lengths, d_max)
     new = mstep(params, Z, mask, gamma, init, xi, dur, reg_diag, min_dur_var, d_max, floor)
     return new, logL
 
 
-@partial(jax.jit, static_argnames=("d_max",))
-def estep(params: HSMMParams, Z, lengths, d_max: int):
+@partial(jax.jit, static_argnames=("d_max", "backend"))
+def estep(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
     """E-step only (for tests): logL (M,), gamma (M, T, K), init, xi, dur."""
+    _check_backend(backend)
     logL, gamma, init, xi, dur, _ = _estep_all(params, Z, lengths, d_max)
     return logL, gamma, init, xi, dur
 
 
-@partial(jax.jit, static_argnames=("d_max",))
-def loglik(params: HSMMParams, Z, lengths, d_max: int):
+@partial(jax.jit, static_argnames=("d_max", "backend"))
+def loglik(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
     """Per-demo log-likelihoods (M,) of padded data Z (M, T, D), T a multiple of the block."""
+    _check_backend(backend)
     tab = make_tables(params, d_max)
     T = Z.shape[1]
     valid = jnp.arange(T)[None, :] < lengths[:, None]
@@ -574,12 +616,13 @@ def loglik(params: HSMMParams, Z, lengths, d_max: int):
     return lam + jnp.log(jnp.sum(a_end, axis=-1))
 
 
-@partial(jax.jit, static_argnames=("d_max",))
-def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int):
+@partial(jax.jit, static_argnames=("d_max", "backend"))
+def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int, backend: str = "jax"):
     """Filtered state probabilities h (T, K) of X (T, Din), emissions (means, covs) on the input
     dims: ``h_t(i) = P(s_t = i | x_1..x_t)`` (method.md §4, duration survival, not the pmf).
 
     A row with no mass left (every state's density underflowed) is NaN; the caller raises."""
+    _check_backend(backend)
     params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
     tab = make_tables(params, d_max)
     logb = gaussian_logpdf(X, means, covs)[None]
@@ -589,10 +632,13 @@ def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int):
     return jnp.where(tot > 0, occ / jnp.where(tot > 0, tot, 1.0), jnp.nan)
 
 
-@partial(jax.jit, static_argnames=("d_max",))
-def end_state_prob(init, trans, dur_mean, dur_var, means, covs, X, length, d_max: int):
+@partial(jax.jit, static_argnames=("d_max", "backend"))
+def end_state_prob(
+    init, trans, dur_mean, dur_var, means, covs, X, length, d_max: int, backend: str = "jax"
+):
     """(K,) P(the last segment, ending exactly at sample ``length``, is state i | x_1..x_T):
     the normalised segment-end alpha_T of method.md §3-4 (the smoothed state at the end)."""
+    _check_backend(backend)
     params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
     tab = make_tables(params, d_max)
     logb = gaussian_logpdf(X, means, covs)[None]
