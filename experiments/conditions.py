@@ -555,6 +555,7 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
     from hsmmgmr.emg.stiffness import PRESETS
     from hsmmgmr.robots.panda import Panda
     from hsmmgmr.robots.teacher import record_demonstrations
+    from hsmmgmr.robots.model import panda_model
     from hsmmgmr.skill import Skill, stiffness_from_emg
 
     timings = {}
@@ -593,7 +594,14 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
         n_states_stiffness=cfg.states_stiffness,
         n_iter=cfg.n_iter,
         seed=seed,
-    ).fit(demos, stiffness=ks, progress=_log, reference=cfg.reference, calibration=calibration)
+    ).fit(
+        demos,
+        stiffness=ks,
+        progress=_log,
+        reference=cfg.reference,
+        calibration=calibration,
+        robot=panda_model(),
+    )
     skill.save(demo_dir.parent / "skill.npz")
     timings["training_s"] = time.perf_counter() - tic
 

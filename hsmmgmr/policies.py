@@ -612,7 +612,8 @@ def reproduce_kinematic(
 
     Returns
     -------
-    dict with ``time`` (N,), ``q`` (N, J), ``dq`` (N, J) reference velocity, ``k`` (N, J).
+    dict with ``time`` (N,), ``q`` (N, J), ``dq`` (N, J) reference velocity, ``k`` (N, J),
+    and ``guards``: how often each bound of the policy acted (:meth:`ImpedancePolicy.guards`).
     """
     skill._check_fitted()
     q = np.asarray(q0, dtype=np.float64).copy()
@@ -635,4 +636,5 @@ def reproduce_kinematic(
         Q[i], DQ[i], Kk[i] = q_cmd, dq_cmd, k
         # Perfect tracking: next measurement is the next reference.
         q = q_cmd + dq_cmd * skill.dt_
-    return {"time": t, "q": Q, "dq": DQ, "k": Kk}
+    guards = pol.guards() if hasattr(pol, "guards") else {}
+    return {"time": t, "q": Q, "dq": DQ, "k": Kk, "guards": guards}

@@ -21,6 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hsmmgmr.demo_stiffness import stiffness_from_emg
+from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform
+from hsmmgmr.robots.equilibrium import equilibrium_reference
+
 __all__ = [
     "Skill",
     "resample_uniform",
@@ -37,221 +41,10 @@ SKILL_VERSION = 1
 _PARAM_FIELDS = ("init", "trans", "dur_mean", "dur_var", "means", "covs")
 
 
-def resample_uniform(time: np.ndarray, y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Linear resampling of a signal onto ``t = t0, t0 + dt, ...`` inside its time span.
-
-    Parameters
-    ----------
-    time : (T,) strictly increasing sample times [s].
-    y : (T,) or (T, C) samples.
-    dt : grid step [s], > 0.
-
-    Returns
-    -------
-    t_u : (N,) uniform times; y_u : (N, C) (or (N,)) interpolated samples.
-    """
-    time = np.asarray(time, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    if not dt > 0:
-        raise ValueError(f"dt must be > 0, got {dt}")
-    if time.ndim != 1 or time.size < 2 or y.shape[0] != time.size:
-        raise ValueError(f"time (T,) and y (T, ...) mismatch: {time.shape} vs {y.shape}")
-    if np.any(np.diff(time) <= 0):
-        raise ValueError("time must be strictly increasing")
-    n = int(np.floor((time[-1] - time[0]) / dt + 1e-9)) + 1
-    t_u = time[0] + dt * np.arange(n)
-    if y.ndim == 1:
-        return t_u, np.interp(t_u, time, y)
-    return t_u, np.column_stack([np.interp(t_u, time, y[:, c]) for c in range(y.shape[1])])
-
-
-def phase_variance(demos: Sequence[np.ndarray], n_samples: int | None = None) -> np.ndarray:
-    """Across-demonstration variance of every column at the same normalised time, (D,).
-
-    Each demonstration (T_m, D) is resampled linearly onto ``n_samples`` points of its own
-    normalised time ``s = t / T_m`` in [0, 1] (default: the median length); at every ``s`` the
-    unbiased variance across demonstrations is taken, and the result is its mean over ``s``.
-    It measures how far a new execution of the skill lies from the others *at the same phase*:
-    the spread that a state's covariance must admit along every direction for a held-out
-    demonstration to be explained, even where each demonstration alone is almost static (a
-    pressed posture), so that within-state covariances are nearly singular. Used as the
-    HSMMs' ``var_floor`` by :class:`Skill` (``var_floor="auto"``).
-
-    Parameters
-    ----------
-    demos : M >= 2 arrays (T_m, D), T_m >= 2.
-    n_samples : grid size; None -> median T_m.
-
-    Returns
-    -------
-    (D,) variance per column (units of the column squared).
-    """
-    demos = [np.asarray(z, dtype=np.float64) for z in demos]
-    if len(demos) < 2:
-        raise ValueError("phase_variance needs at least 2 demonstrations")
-    D = demos[0].shape[1]
-    for m, z in enumerate(demos):
-        if z.ndim != 2 or z.shape[1] != D or z.shape[0] < 2:
-            raise ValueError(f"demo {m}: expected a (T >= 2, {D}) array, got {z.shape}")
-        if not np.all(np.isfinite(z)):
-            raise ValueError(f"demo {m}: contains NaN/inf")
-    n = int(np.median([z.shape[0] for z in demos])) if n_samples is None else int(n_samples)
-    if n < 2:
-        raise ValueError(f"n_samples must be >= 2, got {n}")
-    s = np.linspace(0.0, 1.0, n)
-    stack = np.stack(
-        [
-            np.column_stack(
-                [np.interp(s, np.linspace(0.0, 1.0, z.shape[0]), z[:, c]) for c in range(D)]
-            )
-            for z in demos
-        ]
-    )  # (M, n, D)
-    return np.var(stack, axis=0, ddof=1).mean(axis=0)
-
-
-def motion_window(speed: np.ndarray, threshold: float) -> tuple[int, int]:
-    """First and one-past-last sample at which ``speed >= threshold * max(speed)``.
-
-    The rest before the motion starts and after it ends (speed below the threshold) lies
-    outside; pauses inside the motion (a held press) are kept.
-
-    Parameters
-    ----------
-    speed : (T,) non-negative speeds of one demonstration.
-    threshold : fraction of the peak speed, in [0, 1).
-
-    Returns
-    -------
-    (start, stop) indices with ``speed[start:stop]`` the motion.
-    """
-    speed = np.asarray(speed, dtype=np.float64)
-    if speed.ndim != 1 or speed.size == 0 or not np.all(np.isfinite(speed)):
-        raise ValueError("speed must be a finite, non-empty 1-D array")
-    if not 0.0 <= threshold < 1.0:
-        raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
-    peak = float(speed.max())
-    if peak <= 0.0:
-        return 0, speed.size
-    idx = np.flatnonzero(speed >= threshold * peak)
-    return int(idx[0]), int(idx[-1]) + 1
-
-
-def equilibrium_reference(
-    time: np.ndarray,
-    q: np.ndarray,
-    dq: np.ndarray,
-    k: np.ndarray,
-    force: np.ndarray,
-    jacobian: Callable[[np.ndarray], np.ndarray],
-    mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None,
-    damping: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-    smooth_hz: float | None = 5.0,
-) -> np.ndarray:
-    """The joint command that produced a demonstration under joint impedance control.
-
-    A demonstration recorded on an impedance-controlled robot (teleoperation: the slave follows
-    the master through a virtual spring, paper section III-A) logs the *measured* angles ``q``;
-    the command (the master's position) differs from them by the compliance times the load.
-    With the controller of eq. (22) (gravity and Coriolis compensated) the robot obeys
-    ``M(q) ddq = K e + D(q, k) de/dt - J(q)^T f`` with ``e = q_ref - q``, ``K = diag(k)``, ``f``
-    the force the end-effector exerts on the environment. Given the recorded ``q, dq, k, f``
-    this is a linear ODE in ``e``; it is integrated with implicit Euler from ``e(0) = 0`` (a
-    demonstration starts at rest):
-    ``(D/dt + K) e_{n+1} = (D/dt) e_n + M ddq_{n+1} + J^T f_{n+1}``.
-    Without ``mass_matrix`` the static equilibrium ``e = K^-1 J^T f`` is returned (exact only at
-    rest). Learning ``q_ref`` instead of ``q`` is what lets a reproduction press as hard as the
-    teacher did: replaying a demo's measured ``q`` as the command presses with the stiffness
-    times the lag only (measured on the simulated button demos: 5-8 N, the button needs 8 N,
-    no trigger), replaying ``q_ref`` reproduces the demo (angle error 3e-4 rad, same force).
-
-    Parameters
-    ----------
-    time : (T,) s; q : (T, J) rad; dq : (T, J) rad/s (as recorded); k : (T, J) Nm/rad, > 0.
-    force : (T, 3) force the end-effector exerted on the environment, world frame [N].
-    jacobian : ``jacobian(q_t) -> (3|6, J)`` end-effector Jacobian, translational rows first.
-    mass_matrix : ``mass_matrix(q_t) -> (J, J)`` joint-space inertia; None -> static version.
-    damping : ``damping(k_t, M_t) -> (J, J)`` the controller's damping design; None ->
-        critically damped by double diagonalisation (the simulated Panda's default,
-        :func:`hsmmgmr.robots.controller.damping_eigen`).
-    smooth_hz : cut-off of a zero-phase 2nd-order Butterworth low-pass applied to the offset
-        ``e`` (dynamic version only); None: no smoothing. Contact forces sampled at 100 Hz
-        chatter (stick-slip of a pushed box), and ``e`` inherits the spikes, which the
-        velocity model would then have to learn; a person's command has no content above a
-        few Hz. Measured on the simulated box demos: 5 Hz cuts the peak reference velocity
-        from 2.7 to 0.8 rad/s and replaying the smoothed reference still pushes the box to
-        the same place (within 2 mm).
-
-    Returns
-    -------
-    q_ref : (T, J) [rad].
-    """
-    time = np.asarray(time, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64)
-    dq = np.asarray(dq, dtype=np.float64)
-    k = np.asarray(k, dtype=np.float64)
-    force = np.asarray(force, dtype=np.float64)
-    T = q.shape[0] if q.ndim == 2 else -1
-    if (
-        q.ndim != 2
-        or time.shape != (T,)
-        or dq.shape != q.shape
-        or k.shape != q.shape
-        or force.shape != (T, 3)
-    ):
-        raise ValueError(
-            f"time (T,), q/dq/k (T, J) and force (T, 3) mismatch: {time.shape}, {q.shape}, "
-            f"{dq.shape}, {k.shape}, {force.shape}"
-        )
-    if T < 2 or np.any(np.diff(time) <= 0):
-        raise ValueError("time must hold >= 2 strictly increasing samples")
-    if np.any(k <= 0):
-        raise ValueError("stiffness must be > 0 to compute the command reference")
-    J_ = q.shape[1]
-    if mass_matrix is None:
-        out = q.copy()
-        for t in np.flatnonzero(np.any(force != 0.0, axis=1)):
-            Jt = np.asarray(jacobian(q[t]), dtype=np.float64)[:3]
-            out[t] = q[t] + (Jt.T @ force[t]) / k[t]
-        return out
-    if damping is None:
-        from hsmmgmr.robots.controller import damping_eigen as damping
-    ddq = np.gradient(dq, time, axis=0)
-    e = np.zeros(J_)
-    out = np.empty_like(q)
-    out[0] = q[0]
-    for n in range(1, T):
-        h = time[n] - time[n - 1]
-        M = np.asarray(mass_matrix(q[n]), dtype=np.float64)
-        D = np.asarray(damping(k[n], M), dtype=np.float64)
-        Jt = np.asarray(jacobian(q[n]), dtype=np.float64)[:3]
-        rhs = (D / h) @ e + M @ ddq[n] + Jt.T @ force[n]
-        e = np.linalg.solve(D / h + np.diag(k[n]), rhs)
-        out[n] = q[n] + e
-    if smooth_hz is not None:
-        from scipy.signal import butter, filtfilt
-
-        fs = (T - 1) / (time[-1] - time[0])
-        if not 0 < smooth_hz < 0.5 * fs:
-            raise ValueError(f"smooth_hz must be in (0, {0.5 * fs:g}) Hz, got {smooth_hz}")
-        if T > 12:  # filtfilt's default padding needs > 3 * filter order samples
-            b, a = butter(2, smooth_hz / (0.5 * fs))
-            out = q + filtfilt(b, a, out - q, axis=0)
-    return out
-
-
 def _params_to_dict(prefix: str, params, max_duration: int) -> dict:
     out = {f"{prefix}_{f}": np.asarray(getattr(params, f), dtype=np.float64) for f in _PARAM_FIELDS}
     out[f"{prefix}_max_duration"] = np.asarray(int(max_duration))
     return out
-
-
-def _is_panda(demo) -> bool:
-    """Whether a demonstration says it was recorded on the (simulated) Panda."""
-    meta = getattr(demo, "metadata", None) or {}
-    if demo.q.shape[1] != 7:
-        return False
-    return meta.get("robot", "").lower() == "panda" or meta.get("task") in ("button", "box")
 
 
 class Skill:
@@ -570,6 +363,7 @@ class Skill:
         mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None,
         damping: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
         calibration=None,
+        robot=None,
     ) -> Skill:
         """Train both HSMMs from :class:`hsmmgmr.data.Demonstration` objects.
 
@@ -584,15 +378,17 @@ class Skill:
             method); ``"equilibrium"``: the velocity of :func:`equilibrium_reference` computed
             from the demos' angles, stiffness and contact force (the teleoperation master's
             position; needed for contact tasks, see docs/experiments.md); ``"auto"``:
-            equilibrium when every demo has force columns and the robot model is known (a
-            ``jacobian`` is given, or every demo's metadata says ``robot=panda`` or comes from
-            the simulated Panda teacher, ``task=button|box``), else measured.
+            equilibrium when every demo has force columns and the robot model is known (``robot``
+            or ``jacobian`` given), else measured.
         jacobian, mass_matrix, damping : the robot model for ``"equilibrium"`` (see
-            :func:`equilibrium_reference`); None -> the simulated Panda's.
+            :func:`equilibrium_reference`); None -> ``robot``'s.
         calibration : the sEMG :class:`hsmmgmr.emg.calibration.Calibration` the stiffness was
             extracted with (from ``stiffness_from_emg(..., return_calibration=True)``); stored
             as ``calibration_`` and saved with the skill, so that the same rest/MVC
             normalisation can be applied to new recordings.
+        robot : :class:`hsmmgmr.robots.model.RobotModel` of the arm the demonstrations were
+            recorded on (``RobotModel.from_urdf``, or ``panda_model()`` for the built-in
+            Panda): supplies ``jacobian`` and ``mass_matrix`` where they are not given.
 
         Returns
         -------
@@ -611,9 +407,10 @@ class Skill:
             for m, d in enumerate(demos):
                 if getattr(d, "k", None) is None:
                     src = getattr(d, "path", None) or f"demo {m}"
+                    n = int(np.shape(d.q)[1])
                     raise ValueError(
-                        f"{src}: has no stiffness columns k1..k7; add them or derive stiffness "
-                        "from its EMG (--stiffness-from-emg)"
+                        f"{src}: has no stiffness columns k1..k{n}; add them or derive "
+                        "stiffness from its EMG (--stiffness-from-emg)"
                     )
                 ks.append(d.k)
         else:
@@ -632,20 +429,23 @@ class Skill:
                 f"{src}: no force columns fx, fy, fz; reference='equilibrium' needs them"
             )
         q_refs = None
-        auto_eq = has_force and (jacobian is not None or all(_is_panda(d) for d in demos))
+        if robot is not None:
+            n = int(np.shape(demos[0].q)[1])
+            if robot.n_joints != n:
+                raise ValueError(
+                    f"the demonstrations have {n} joints, the robot model ({robot.source}) has "
+                    f"{robot.n_joints}"
+                )
+            jacobian = robot.jacobian if jacobian is None else jacobian
+            mass_matrix = robot.mass_matrix if mass_matrix is None else mass_matrix
+        auto_eq = has_force and jacobian is not None
         if reference == "equilibrium" or (reference == "auto" and auto_eq):
             if jacobian is None:
-                from hsmmgmr.robots.panda import Panda
-
-                if demos[0].q.shape[1] != 7:
-                    raise ValueError(
-                        "the equilibrium reference needs the robot's Jacobian: pass jacobian= "
-                        "(the default is the 7-joint Panda's) or use reference='measured'"
-                    )
-                panda = Panda()
-                jacobian = panda.jacobian
-                if mass_matrix is None:
-                    mass_matrix = panda.mass_matrix
+                raise ValueError(
+                    "the equilibrium reference needs the robot model: pass robot= (e.g. "
+                    "hsmmgmr.robots.model.panda_model() or RobotModel.from_urdf(...)) or "
+                    "jacobian=, or use reference='measured'"
+                )
             q_refs = []
             for m, (d, k) in enumerate(zip(demos, ks, strict=True)):
                 dq = d.dq if d.dq is not None else np.gradient(d.q, d.time, axis=0)
@@ -722,6 +522,33 @@ class Skill:
         q = np.asarray(q, dtype=np.float64)
         x = np.hstack([q, np.zeros_like(q)])
         return self.stiffness_model_.regress(x, self.q_dims, self.out_dims)
+
+    def start_distance(self, q0: np.ndarray) -> float:
+        """Mahalanobis distance of a start pose to the nearest state of the motion model.
+
+        Measured in the model's own units: ``min_k sqrt((q0 - mu_k)^T Sigma_k,qq^-1 (q0 - mu_k))``
+        over the states' joint-angle marginals. Compare with :meth:`start_distance_limit`.
+        """
+        self._check_fitted()
+        q0 = np.asarray(q0, dtype=np.float64)
+        J = self.n_joints_
+        if q0.shape != (J,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must be {J} finite joint angles, got {q0!r}")
+        p = self.motion_model_.params_
+        mu = np.asarray(p.means)[:, :J]
+        S = np.asarray(p.covs)[:, :J, :J]
+        d = q0[None, :] - mu
+        m2 = np.einsum("ki,ki->k", d, np.linalg.solve(S, d[..., None])[..., 0])
+        return float(np.sqrt(np.min(m2)))
+
+    def start_distance_limit(self, p: float = 0.999) -> float:
+        """Distance within which a sample of a state's Gaussian falls with probability ``p``
+        (``sqrt(chi2.ppf(p, J))``): a start farther than this from every state was never
+        demonstrated."""
+        from scipy.stats import chi2
+
+        self._check_fitted()
+        return float(np.sqrt(chi2.ppf(p, self.n_joints_)))
 
     def regress_velocity(self, q: np.ndarray) -> np.ndarray:
         """Batch GMR of model 1: (T, J) angles on the ``dt_`` grid -> (T, J) velocities."""
@@ -882,89 +709,3 @@ class Skill:
                 float(v) for v in z["log_likelihood"]
             )
         return sk
-
-
-def _pair(emg: np.ndarray, columns: Sequence[str], where: str) -> np.ndarray:
-    """(Te, 2) [biceps (agonist), triceps (antagonist)] columns of an EMG stream."""
-    cols = [c.lower() for c in columns]
-    if "biceps" in cols and "triceps" in cols:
-        return np.column_stack([emg[:, cols.index("biceps")], emg[:, cols.index("triceps")]])
-    if emg.shape[1] == 2:
-        return np.asarray(emg, dtype=np.float64)
-    raise ValueError(
-        f"{where}: need EMG columns emg_biceps and emg_triceps (or exactly two EMG columns, "
-        f"agonist first); found {list(columns)}"
-    )
-
-
-def stiffness_from_emg(
-    demos: Sequence,
-    preset="button",
-    calibration_rest: str | Path | None = None,
-    calibration_mvc: str | Path | None = None,
-    gamma: float = 15.0,
-    jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
-    return_calibration: bool = False,
-):
-    """Joint stiffness of each demonstration from its raw biceps/triceps sEMG (paper II-B).
-
-    Parameters
-    ----------
-    demos : :class:`hsmmgmr.data.Demonstration` with raw EMG (``emg_kind="raw"``).
-    preset : stiffness limits: ``"button"`` or ``"box"`` (:data:`hsmmgmr.emg.stiffness.PRESETS`)
-        or a :class:`hsmmgmr.emg.stiffness.StiffnessLimits` for another robot.
-    calibration_rest, calibration_mvc : CSV files of a rest and an MVC recording
-        (:func:`hsmmgmr.data.read_emg_recording`); both or neither. Neither: each demo is
-        self-calibrated (5th percentile / maximum of its own envelope, not causal).
-    gamma : robot/human stiffness ratio of eq. (10).
-    jacobian : ``jacobian(q) -> (6, 7)``; None -> the Panda's (Pinocchio).
-
-    return_calibration : also return the :class:`hsmmgmr.emg.calibration.Calibration` built
-        from the recordings (None when self-calibrated), to store with the skill
-        (``Skill.fit(..., calibration=...)``).
-
-    Returns
-    -------
-    M arrays (T_m, 7) of clamped joint stiffness [Nm/rad] on each demo's joint timestamps
-    (and the calibration, if ``return_calibration``).
-    """
-    from hsmmgmr.data import read_emg_recording
-    from hsmmgmr.emg.calibration import Calibration
-    from hsmmgmr.emg.stiffness import StiffnessMapper
-
-    if (calibration_rest is None) != (calibration_mvc is None):
-        raise ValueError("give both calibration_rest and calibration_mvc, or neither")
-    mapper = StiffnessMapper(preset=preset, gamma=gamma)
-    calib = None  # self-calibration of each demo
-    if calibration_rest is not None:
-        rest = read_emg_recording(calibration_rest)
-        mvc = read_emg_recording(calibration_mvc)
-        for rec in (rest, mvc):
-            if rec.emg_kind != "raw":
-                raise ValueError(f"{rec.path}: calibration recordings must hold raw emg_* columns")
-        fs = (rest.time.size - 1) / (rest.time[-1] - rest.time[0])
-        cal = Calibration.from_recordings(
-            _pair(rest.emg, rest.emg_columns, str(rest.path)),
-            _pair(mvc.emg, mvc.emg_columns, str(mvc.path)),
-            fs,
-            kind=mapper.envelope_kind,
-        )
-        calib = cal
-    if jacobian is None:
-        from hsmmgmr.robots.panda import Panda
-
-        jacobian = Panda().jacobian
-    out = []
-    for m, d in enumerate(demos):
-        where = d.path or f"demo {m}"
-        if d.emg is None:
-            raise ValueError(f"{where}: no EMG columns; --stiffness-from-emg needs emg_* columns")
-        if d.emg_kind != "raw":
-            raise ValueError(f"{where}: EMG columns are envelopes (env_*); raw emg_* are needed")
-        pair = _pair(d.emg, d.emg_columns, where)
-        try:
-            k = mapper.from_emg(pair, d.emg_time, d.q, d.time, jacobian, calibration=calib)
-        except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from None
-        out.append(np.asarray(k, dtype=np.float64))
-    return (out, calib) if return_calibration else out
