@@ -25,14 +25,18 @@ what to change.
 from __future__ import annotations
 
 import csv
+import difflib
 import math
 import re
-from collections.abc import Iterable, Mapping
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
 
 import numpy as np
+
+from hsmmgmr.exceptions import DataWarning
 
 __all__ = [
     "CSVFormatError",
@@ -43,6 +47,12 @@ __all__ = [
     "write_demo",
     "read_emg_recording",
     "write_emg_recording",
+    "read_calibration",
+    "check_calibration",
+    "emg_rms",
+    "expand_demo_paths",
+    "describe_demo",
+    "DataWarning",
     "EMG_KINDS",
     "FORCE_COLUMNS",
 ]
@@ -385,19 +395,56 @@ class _Parsed:
     header_row: int
     rows: list[tuple[int, list[str]]]  # (line number, cells)
     metadata: dict[str, str]
+    delimiter: str = ","
+
+
+#: Delimiters recognised on the header line. Tab- and ';'-separated files whose numbers use a
+#: decimal point are read as they are (nothing is guessed: the header fixes the delimiter and a
+#: cell is a plain decimal number or an error); decimal commas are refused, see _DECIMAL_COMMA.
+_DELIMITERS = ",;\t"
+_DELIMITER_NAMES = {",": "','", ";": "';'", "\t": "tab"}
+# A number written with a decimal comma ('0,01', '-1,5e-3'). It is refused rather than
+# converted: '1,234' is 1.234 in one locale and 1234 in another, and a guess would be a silent
+# wrong result; the message says how to export or convert the file.
+_DECIMAL_COMMA = re.compile(r"^[+-]?[0-9]+,[0-9]+(?:[eE][+-]?[0-9]+)?$")
+
+
+def _sniff_delimiter(line: str) -> str:
+    """Delimiter of a header line (``,`` when it has a single column)."""
+    try:
+        return csv.Sniffer().sniff(line, delimiters=_DELIMITERS).delimiter
+    except csv.Error:
+        return ","
+
+
+def _open_text(p: Path) -> list[str]:
+    fname = str(p)
+    if p.is_dir():
+        raise CSVFormatError(
+            fname,
+            None,
+            None,
+            "is a folder, not a CSV file; give the files in it (hsmmgmr.data.expand_demo_paths "
+            "and the command line accept a folder: every *.csv in it, sorted)",
+        )
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            return fh.read().splitlines()
+    except FileNotFoundError:
+        # the bare OSError text ('[Errno 2] ...') says neither what was expected nor where
+        raise FileNotFoundError(f"no such file: {fname}") from None
+    except UnicodeDecodeError as exc:
+        raise CSVFormatError(fname, None, None, f"not a UTF-8 text file ({exc})") from None
 
 
 def _parse(path) -> _Parsed:
     p = Path(path)
     fname = str(p)
-    try:
-        with open(p, newline="", encoding="utf-8-sig") as fh:
-            lines = fh.read().splitlines()
-    except UnicodeDecodeError as exc:
-        raise CSVFormatError(fname, None, None, f"not a UTF-8 text file ({exc})") from None
+    lines = _open_text(p)
     metadata: dict[str, str] = {}
     header = None
     header_row = 0
+    delimiter = ","
     rows: list[tuple[int, list[str]]] = []
     blank = None  # line number of a blank line seen after the header
     for lineno, line in enumerate(lines, start=1):
@@ -420,7 +467,9 @@ def _parse(path) -> _Parsed:
                 "time",
                 "blank line between data rows; remove it (every data row needs a 'time' value)",
             )
-        cells = next(csv.reader([line]))
+        if header is None:
+            delimiter = _sniff_delimiter(line)
+        cells = next(csv.reader([line], delimiter=delimiter))
         cells = [c.strip() for c in cells]
         if header is None:
             header, header_row = cells, lineno
@@ -434,7 +483,27 @@ def _parse(path) -> _Parsed:
             "file is empty (no header row); the first non-comment line must be a header such "
             "as 'time,q1,...,q7'",
         )
-    return _Parsed(fname, header, header_row, rows, metadata)
+    if delimiter != ",":
+        _refuse_decimal_commas(fname, header, rows, delimiter)
+    return _Parsed(fname, header, header_row, rows, metadata, delimiter)
+
+
+def _refuse_decimal_commas(fname, header, rows, delimiter) -> None:
+    for lineno, cells in rows:
+        for i, cell in enumerate(cells):
+            if _DECIMAL_COMMA.match(cell):
+                col = header[i] if i < len(header) else f"column {i + 1}"
+                sep = _DELIMITER_NAMES[delimiter]
+                convert = "-e 's/,/./g' -e 's/;/,/g'" if delimiter == ";" else "-e 's/,/./g'"
+                raise CSVFormatError(
+                    fname,
+                    lineno,
+                    col,
+                    f"the file looks {sep}-separated with decimal commas ({cell!r}); numbers "
+                    "need a decimal point. Export it again with '.' as the decimal separator "
+                    f"(a spreadsheet's locale or CSV export options), or convert it: "
+                    f"sed {convert} {fname} > fixed.csv",
+                )
 
 
 @dataclass(frozen=True)
@@ -475,10 +544,12 @@ def _layout(parsed: _Parsed) -> _Layout:
             )
         seen[name] = i
     if "time" not in seen:
-        lower = {n.lower(): n for n in header}
-        hint = f" (found {lower['time']!r}; names are case-sensitive)" if "time" in lower else ""
         raise CSVFormatError(
-            f, hr, "time", f"required column 'time' (seconds) is missing from the header{hint}"
+            f,
+            hr,
+            "time",
+            "required column 'time' (seconds) is missing from the header"
+            + _time_hint(header, parsed.delimiter),
         )
     groups: dict[str, dict[int, int]] = {"q": {}, "dq": {}, "k": {}}
     force: dict[str, int] = {}
@@ -507,6 +578,18 @@ def _layout(parsed: _Parsed) -> _Layout:
             if not _NAME.match(name):
                 raise CSVFormatError(
                     f, hr, name, "column name may only use letters, digits, '_', '.', '-'"
+                )
+            meant = _reserved_lookalike(name, seen)
+            if meant is not None:
+                # 'K2' or 'Q1' would otherwise be read as an extra signal and the stiffness or
+                # joint silently missing
+                raise CSVFormatError(
+                    f,
+                    hr,
+                    name,
+                    f"did you mean {meant!r}? Column names are case-sensitive and reserved "
+                    f"names have no separators or leading zeros; rename it to {meant!r} (or, if "
+                    "it is an extra signal, to a name that does not look like a reserved one)",
                 )
             extra.append((name, i))
     n = len(groups["q"])
@@ -558,6 +641,45 @@ def _layout(parsed: _Parsed) -> _Layout:
         emg_kind=next(iter(kinds)) if kinds else "raw",
         extra=extra,
     )
+
+
+_LOOKALIKE = re.compile(r"^(q|dq|k)[_\-. ]?0*([1-9][0-9]*)$")
+
+
+def _reserved_lookalike(name: str, header: Mapping[str, int]) -> str | None:
+    """The reserved column a non-reserved ``name`` stands for ('K2' -> 'k2', 'q_01' -> 'q1',
+    'Time' -> 'time', 'EMG_biceps' -> 'emg_biceps'), or None; None too when that column is
+    in the header already (then ``name`` is a separate signal)."""
+    low = name.lower()
+    m = _LOOKALIKE.match(low)
+    if m:
+        meant = m.group(1) + m.group(2)
+    elif low in ("time", *FORCE_COLUMNS):
+        meant = low
+    elif low.startswith(tuple(EMG_KINDS.values())) and len(name) > 4:
+        meant = low[:4] + name[4:]
+    else:
+        return None
+    return None if meant == name or meant in header else meant
+
+
+def _time_hint(header: Sequence[str], delimiter: str) -> str:
+    """'; did you mean ...' for a header without 'time' (case-insensitive close matches)."""
+    if len(header) == 1 and delimiter == ",":
+        for sep in ";\t ":
+            if sep in header[0]:
+                return (
+                    f"; the header is one column {header[0]!r}: is the file separated by "
+                    f"{_DELIMITER_NAMES.get(sep, repr(sep))} instead of ','?"
+                )
+    lower = {n.lower(): n for n in header if n}
+    close = difflib.get_close_matches("time", list(lower), n=1, cutoff=0.6)
+    if not close:
+        return "; the first column is usually 'time' (s)"
+    found = lower[close[0]]
+    if close[0] == "time":
+        return f"; found {found!r}: did you mean 'time'? (names are case-sensitive)"
+    return f"; found {found!r}: did you mean 'time'? (rename the column)"
 
 
 def _cell(f: str, lineno: int, name: str, text: str) -> float:
@@ -692,6 +814,10 @@ def read_demo(path: str | PathLike) -> Demonstration:
         arrays[name] = jv[:, o : o + len(cols)] if cols else None
         o += len(cols)
     extra = {name: jv[:, o + j] for j, (name, _) in enumerate(lay.extra)}
+    _warn_time_unit(f, "time", jt)
+    if lay.emg:
+        _warn_time_unit(f, "time", et, "EMG ")
+    _warn_angle_unit(f, arrays["q"])
     return Demonstration(
         time=jt,
         q=arrays["q"],
@@ -792,7 +918,295 @@ def read_emg_recording(path: str | PathLike) -> EMGRecording:
             parsed.header[lay.emg[0]],
             "EMG columns are declared but no row has EMG values",
         )
+    _warn_time_unit(parsed.path, "time", et, "EMG ")
     return EMGRecording(et, ev, lay.emg_names, lay.emg_kind, parsed.path, parsed.metadata)
+
+
+# ----------------------------------------------------------------------------- plausibility
+
+#: A median sample interval above this [s] (below 10 Hz) is taken for a unit mistake.
+MAX_PLAUSIBLE_DT_S = 0.1
+#: Joint angles beyond this [rad] in magnitude are taken for degrees.
+MAX_PLAUSIBLE_ANGLE_RAD = 2.0 * math.pi
+
+
+def _warn_time_unit(file: str, column: str, t: np.ndarray, stream: str = "") -> None:
+    if t.size < 2:
+        return
+    dt = float(np.median(np.diff(t)))
+    if dt > MAX_PLAUSIBLE_DT_S:
+        warnings.warn(
+            DataWarning(
+                f"{file}, column {column!r}: the {stream}samples are {dt:g} apart (median), "
+                f"i.e. {1.0 / dt:.3g} Hz; time in ms? 'time' must be in seconds (divide by "
+                "1000 if it is in milliseconds)"
+            ),
+            stacklevel=3,
+        )
+
+
+def _warn_angle_unit(file: str, q: np.ndarray) -> None:
+    peak = np.max(np.abs(q), axis=0)
+    bad = np.flatnonzero(peak > MAX_PLAUSIBLE_ANGLE_RAD)
+    if bad.size:
+        others = "".join(f", 'q{j + 1}' ({peak[j]:.4g})" for j in bad[1:])
+        warnings.warn(
+            DataWarning(
+                f"{file}, column 'q{bad[0] + 1}': |q| reaches {peak[bad[0]]:.4g} rad, more "
+                f"than 2*pi{' (also ' + others[2:] + ')' if others else ''}; degrees? joint "
+                "angles must be in radians (multiply degrees by pi/180)"
+            ),
+            stacklevel=3,
+        )
+
+
+# ----------------------------------------------------------------------------- calibration
+
+CALIBRATION_KINDS = ("rest", "mvc")
+
+
+def read_calibration(
+    path: str | PathLike, kind: str = "rest", channels: Sequence[str] | None = None
+) -> EMGRecording:
+    """Read an EMG-only calibration recording (rest or MVC) and refuse anything else.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A file with ``time`` and raw ``emg_<muscle>`` columns only (``docs/data.md``,
+        "Calibration recordings").
+    kind : {"rest", "mvc"}
+        What the file is given as; used in the messages, and checked against a ``# kind=...``
+        metadata line when the file has one (the simulated teacher writes it).
+    channels : sequence of str, optional
+        Muscle names to keep, in this order (``("biceps", "triceps")``); None keeps all.
+
+    Returns
+    -------
+    EMGRecording
+        ``time`` (Te,) s, ``emg`` (Te, C) raw sEMG, ``emg_columns`` the muscle names.
+
+    Raises
+    ------
+    CSVFormatError
+        The file is malformed; it has joint columns (a demonstration given as a calibration);
+        its EMG are envelopes; its metadata says the other kind (files swapped); a channel of
+        ``channels`` is missing. The message names the file (and the column).
+    ValueError
+        ``kind`` is not "rest" or "mvc".
+    """
+    if kind not in CALIBRATION_KINDS:
+        raise ValueError(f"kind must be one of {CALIBRATION_KINDS}, got {kind!r}")
+    parsed, lay, _, (et, ev) = _read_streams(path)
+    f, hr = parsed.path, parsed.header_row
+    what = f"the {'MVC' if kind == 'mvc' else 'rest'} calibration recording"
+    if lay.joint_cols:
+        first = parsed.header[lay.joint_cols[0]]
+        looks = (
+            f"a demonstration (joint columns q1..q{len(lay.q)})"
+            if lay.q
+            else "more than an EMG recording"
+        )
+        raise CSVFormatError(
+            f,
+            hr,
+            first,
+            f"given as {what}, but this file is {looks}; a calibration recording holds only "
+            "'time' and raw emg_<muscle> columns (check the --calibration-rest / "
+            "--calibration-mvc file names)",
+        )
+    if not lay.emg:
+        raise CSVFormatError(
+            f, hr, "emg_<muscle>", f"no EMG columns; {what} needs raw emg_<muscle> columns"
+        )
+    if lay.emg_kind != "raw":
+        raise CSVFormatError(
+            f,
+            hr,
+            parsed.header[lay.emg[0]],
+            f"{what} must hold raw sEMG (emg_<muscle>), not envelopes (env_*): the "
+            "calibration levels are measured with the envelope settings of the stiffness mapping",
+        )
+    said = parsed.metadata.get("kind", "").strip().lower()
+    if said in CALIBRATION_KINDS and said != kind:
+        raise CSVFormatError(
+            f,
+            None,
+            None,
+            f"given as {what}, but its metadata says kind={said}: are the rest and MVC files "
+            "swapped?",
+        )
+    if et.size == 0:
+        raise CSVFormatError(
+            f, hr + 1, parsed.header[lay.emg[0]], f"{what} has EMG columns but no EMG values"
+        )
+    _warn_time_unit(f, "time", et, "EMG ")
+    rec = EMGRecording(et, ev, lay.emg_names, "raw", f, parsed.metadata)
+    if channels is None:
+        return rec
+    names = list(channels)
+    missing = [c for c in names if c not in rec.emg_columns]
+    if missing:
+        raise CSVFormatError(
+            f,
+            hr,
+            EMG_KINDS["raw"] + missing[0],
+            f"{what} has no channel {missing[0]!r}; its channels are {list(rec.emg_columns)}",
+        )
+    idx = [rec.emg_columns.index(c) for c in names]
+    return EMGRecording(rec.time, rec.emg[:, idx], tuple(names), "raw", f, rec.metadata)
+
+
+def emg_rms(recording: EMGRecording) -> np.ndarray:
+    """(C,) root-mean-square of each channel after removing its mean (sensor units): the
+    amplitude of the raw sEMG, the level a rest/MVC swap is checked with."""
+    x = recording.emg - recording.emg.mean(axis=0)
+    return np.sqrt(np.mean(x * x, axis=0))
+
+
+def check_calibration(rest: EMGRecording, mvc: EMGRecording) -> None:
+    """Check that a rest and an MVC recording belong together, naming the file and channel.
+
+    Parameters
+    ----------
+    rest, mvc : EMGRecording
+        From :func:`read_calibration` (raw sEMG).
+
+    Raises
+    ------
+    ValueError
+        The channel names differ; the sampling rates differ by more than 1 %; or on a channel
+        the MVC recording is not louder than the rest recording (RMS of the mean-removed raw
+        signal, :func:`emg_rms`): files swapped, or no contraction on that channel. The message
+        names both files and the channel by its name.
+    """
+    rf, mf = rest.path or "rest recording", mvc.path or "MVC recording"
+    if set(rest.emg_columns) != set(mvc.emg_columns):
+        only = sorted(set(rest.emg_columns) ^ set(mvc.emg_columns))[0]
+        where = rf if only in rest.emg_columns else mf
+        raise ValueError(
+            f"channel {only!r} is only in {where}: rest ({rf}) has {list(rest.emg_columns)}, "
+            f"MVC ({mf}) has {list(mvc.emg_columns)}; record both with the same channels"
+        )
+    rates = [_median_rate(r.time) for r in (rest, mvc)]
+    if None not in rates and abs(rates[0] - rates[1]) > 0.01 * rates[0]:
+        raise ValueError(
+            f"the rest recording {rf} is sampled at {rates[0]:.4g} Hz but the MVC recording "
+            f"{mf} at {rates[1]:.4g} Hz; record both at the demonstrations' EMG rate"
+        )
+    r_rms = dict(zip(rest.emg_columns, emg_rms(rest), strict=True))
+    m_rms = dict(zip(mvc.emg_columns, emg_rms(mvc), strict=True))
+    for c in rest.emg_columns:
+        if not m_rms[c] > r_rms[c]:
+            raise ValueError(
+                f"channel {c!r}: the MVC recording {mf} (RMS {m_rms[c]:.4g}) is not louder than "
+                f"the rest recording {rf} (RMS {r_rms[c]:.4g}); are the rest and MVC files "
+                "swapped? Otherwise the MVC shows no contraction on this channel (electrode "
+                "placement, channel order)"
+            )
+
+
+def _median_rate(t: np.ndarray) -> float | None:
+    return 1.0 / float(np.median(np.diff(t))) if t.size > 1 else None
+
+
+# ----------------------------------------------------------------------------- paths, summary
+
+
+def expand_demo_paths(paths: Sequence[str | PathLike]) -> list[Path]:
+    """Demonstration files from command-line arguments: files, and folders (every ``*.csv``
+    in the folder, sorted by name), in the order given.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        Files or folders (at least one).
+
+    Returns
+    -------
+    list of Path
+
+    Raises
+    ------
+    ValueError
+        ``paths`` is empty or a single string; a folder holds no ``*.csv`` ("no CSV files in
+        DIR"); a path does not exist ("no such file: X", with a note when it is an unexpanded
+        shell pattern such as ``emptydir/*.csv``).
+    """
+    if isinstance(paths, (str, bytes, PathLike)):
+        raise ValueError("expand_demo_paths expects a list of paths, got a single path")
+    out: list[Path] = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir():
+            found = sorted(c for c in p.iterdir() if c.suffix.lower() == ".csv" and c.is_file())
+            if not found:
+                raise ValueError(f"no CSV files in {p}")
+            out.extend(found)
+        elif p.is_file():
+            out.append(p)
+        elif any(ch in str(raw) for ch in "*?["):
+            # the shell passes a pattern that matched nothing through unchanged
+            folder = p.parent
+            if folder.is_dir():
+                raise ValueError(f"no CSV files in {folder} (nothing matches {str(raw)!r})")
+            raise ValueError(f"no such file: {raw} (a pattern that matches nothing)")
+        else:
+            raise ValueError(f"no such file: {raw}")
+    if not out:
+        raise ValueError("no demonstration files given")
+    return out
+
+
+def describe_demo(path: str | PathLike) -> dict:
+    """Validate one demonstration file and summarise what it holds (for ``hsmmgmr check``).
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    dict with
+        ``path`` (str), ``joints`` (n), ``samples`` (T, joint samples), ``rate_hz`` (joint
+        rate, 1 / median interval; None with one sample), ``duration_s``, ``columns`` (header,
+        in file order), ``delimiter``, ``has_dq``, ``has_k``, ``has_force``, ``extra`` (names),
+        ``emg_channels`` (muscle names), ``emg_kind`` (None without EMG), ``emg_samples``,
+        ``emg_rate_hz``, ``metadata``, and ``warnings``: the :class:`DataWarning` messages of
+        reading it (recorded here, not re-emitted).
+
+    Raises
+    ------
+    CSVFormatError, FileNotFoundError
+        As :func:`read_demo`.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DataWarning)
+        demo = read_demo(path)
+    notes = [str(w.message) for w in caught if issubclass(w.category, DataWarning)]
+    for w in caught:
+        if not issubclass(w.category, DataWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    parsed = _parse(path)
+    return {
+        "path": str(demo.path),
+        "joints": demo.n_joints,
+        "samples": demo.n_samples,
+        "rate_hz": _median_rate(demo.time),
+        "duration_s": demo.duration,
+        "columns": list(parsed.header),
+        "delimiter": parsed.delimiter,
+        "has_dq": demo.dq is not None,
+        "has_k": demo.k is not None,
+        "has_force": demo.force is not None,
+        "extra": list(demo.extra),
+        "emg_channels": list(demo.emg_columns),
+        "emg_kind": demo.emg_kind if demo.has_emg else None,
+        "emg_samples": 0 if demo.emg_time is None else int(demo.emg_time.size),
+        "emg_rate_hz": None if demo.emg_time is None else _median_rate(demo.emg_time),
+        "metadata": dict(demo.metadata),
+        "warnings": notes,
+    }
 
 
 # ----------------------------------------------------------------------------- writing

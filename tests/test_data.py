@@ -124,6 +124,8 @@ def test_round_trip_envelope(tmp_path):
     assert_same(env, read_demo(path))
 
 
+# arbitrary floats are implausible angles and times on purpose: only the round trip is tested
+@pytest.mark.filterwarnings("ignore::hsmmgmr.exceptions.DataWarning")
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(
@@ -306,3 +308,271 @@ def test_read_demos_consistency(tmp_path):
 def test_demonstration_validation(kwargs, word):
     with pytest.raises(ValueError, match=word):
         Demonstration(**kwargs)
+
+
+# --------------------------------------------------------------------------- delimiters, typos
+
+
+def test_semicolon_and_tab_files_with_decimal_points_read_as_the_comma_file():
+    ref = read_demo(FIXTURES / "good_comma_reference.csv")
+    for name in ("good_semicolon.csv", "good_tab.csv"):
+        d = read_demo(FIXTURES / name)
+        assert_same(ref, d)
+
+
+@pytest.mark.parametrize(
+    "fname,sep", [("bad_semicolon_decimal_comma.csv", "';'"), ("bad_tab_decimal_comma.csv", "tab")]
+)
+def test_decimal_commas_are_refused_with_the_delimiter_named(fname, sep):
+    # before: "required column 'time' is missing" (the whole header read as one column)
+    with pytest.raises(CSVFormatError) as info:
+        read_demo(FIXTURES / fname)
+    msg = str(info.value)
+    assert f"looks {sep}-separated with decimal commas" in msg, msg
+    assert info.value.row == 2 and info.value.column == "time"
+    assert "missing" not in msg
+
+
+def test_space_separated_header_says_so(tmp_path):
+    p = tmp_path / "spaces.csv"
+    p.write_text("time q1\n0 1\n")
+    with pytest.raises(CSVFormatError, match="separated by ' ' instead of ','"):
+        read_demo(p)
+
+
+def test_time_typo_gets_a_suggestion():
+    with pytest.raises(CSVFormatError) as info:
+        read_demo(FIXTURES / "bad_typo_tme.csv")
+    assert "found 'tme': did you mean 'time'?" in str(info.value)
+    assert info.value.column == "time"
+
+
+def test_time_in_other_case_is_named_case_sensitive(tmp_path):
+    p = tmp_path / "x.csv"
+    p.write_text("Time,q1\n0,1\n")
+    with pytest.raises(CSVFormatError, match=r"found 'Time': did you mean 'time'\? \(names are"):
+        read_demo(p)
+
+
+def test_reserved_lookalike_is_not_read_as_an_extra_signal():
+    # before: 'K2' was read silently as an extra column and k2 was missing
+    with pytest.raises(CSVFormatError) as info:
+        read_demo(FIXTURES / "bad_typo_K2.csv")
+    assert info.value.column == "K2" and info.value.row == 1
+    assert "did you mean 'k2'?" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "name,meant",
+    [("Q2", "q2"), ("q_2", "q2"), ("q02", "q2"), ("DQ1", "dq1"), ("FX", "fx"), ("EMG_x", "emg_x")],
+)
+def test_lookalikes_suggest_the_reserved_name(tmp_path, name, meant):
+    p = tmp_path / "x.csv"
+    p.write_text(f"time,q1,{name}\n0,1,2\n")
+    with pytest.raises(CSVFormatError, match=f"did you mean '{meant}'"):
+        read_demo(p)
+
+
+def test_extra_columns_unlike_reserved_names_still_read(tmp_path):
+    p = tmp_path / "x.csv"
+    # 'Q1' beside 'q1' is a different signal, 'kp' and 'object_x' are not reserved-like
+    p.write_text("time,q1,Q1,kp,object_x\n0,1,2,3,4\n")
+    assert set(read_demo(p).extra) == {"Q1", "kp", "object_x"}
+
+
+# --------------------------------------------------------------------------- unit warnings
+
+
+def test_time_in_milliseconds_warns_naming_file_and_column():
+    from hsmmgmr.exceptions import DataWarning
+
+    with pytest.warns(DataWarning) as rec:
+        read_demo(FIXTURES / "warn_time_ms.csv")
+    msg = str(rec[0].message)
+    assert "warn_time_ms.csv" in msg and "column 'time'" in msg and "time in ms?" in msg
+
+
+def test_angles_in_degrees_warn_naming_file_and_column():
+    from hsmmgmr.exceptions import DataWarning
+
+    with pytest.warns(DataWarning) as rec:
+        read_demo(FIXTURES / "warn_degrees.csv")
+    assert len(rec) == 1
+    msg = str(rec[0].message)
+    assert "warn_degrees.csv" in msg and "column 'q1'" in msg and "'q3'" in msg
+    assert "degrees?" in msg and "'q2'" not in msg
+
+
+def test_plausible_files_do_not_warn(tmp_path):
+    import warnings
+
+    from hsmmgmr.exceptions import DataWarning
+
+    path = tmp_path / "d.csv"
+    d = make_demo()  # 100 Hz, |q| of normal samples < 2 pi
+    write_demo(
+        path,
+        Demonstration(
+            time=d.time,
+            q=np.clip(d.q, -3, 3),
+            emg=d.emg,
+            emg_time=d.emg_time,
+            emg_columns=d.emg_columns,
+        ),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DataWarning)
+        read_demo(path)
+        read_demo(FIXTURES / "good_hand_written.csv")
+
+
+# --------------------------------------------------------------------------- paths, summary
+
+
+def test_expand_demo_paths(tmp_path):
+    from hsmmgmr.data import expand_demo_paths
+
+    d = tmp_path / "demos"
+    d.mkdir()
+    for name in ("b.csv", "a.csv", "notes.txt", "C.CSV"):
+        (d / name).write_text("time,q1\n0,1\n")
+    single = tmp_path / "x.csv"
+    single.write_text("time,q1\n0,1\n")
+    got = expand_demo_paths([str(single), str(d)])
+    assert got == [single, d / "C.CSV", d / "a.csv", d / "b.csv"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match=f"^no CSV files in {empty}$"):
+        expand_demo_paths([empty])
+    # what the shell passes for 'empty/*.csv' when nothing matches
+    with pytest.raises(ValueError, match=f"^no CSV files in {empty}"):
+        expand_demo_paths([f"{empty}/*.csv"])
+    with pytest.raises(ValueError, match=f"^no such file: {tmp_path}/nope.csv$"):
+        expand_demo_paths([tmp_path / "nope.csv"])
+    with pytest.raises(ValueError, match="single path"):
+        expand_demo_paths(str(single))
+    with pytest.raises(ValueError, match="no demonstration files"):
+        expand_demo_paths([])
+
+
+def test_read_demo_missing_file_and_folder_have_plain_messages(tmp_path):
+    with pytest.raises(FileNotFoundError) as info:
+        read_demo(tmp_path / "nope.csv")
+    assert str(info.value) == f"no such file: {tmp_path / 'nope.csv'}"  # no '[Errno 2]'
+    with pytest.raises(CSVFormatError, match="is a folder"):
+        read_demo(tmp_path)
+
+
+def test_describe_demo_against_an_independent_reading(tmp_path):
+    from hsmmgmr.data import describe_demo
+
+    demo = make_demo()
+    path = tmp_path / "d.csv"
+    write_demo(path, demo)
+    info = describe_demo(path)
+    header = next(ln for ln in path.read_text().splitlines() if not ln.startswith("#"))
+    assert info["columns"] == header.split(",")
+    assert info["joints"] == 7 and info["samples"] == 50
+    assert info["rate_hz"] == pytest.approx(100.0, rel=1e-9)
+    assert info["emg_rate_hz"] == pytest.approx(200.0, rel=1e-9)
+    assert info["duration_s"] == pytest.approx(0.49)
+    assert info["emg_channels"] == ["biceps", "triceps"] and info["emg_kind"] == "raw"
+    assert info["emg_samples"] == 100
+    assert info["has_dq"] and info["has_k"] and info["has_force"]
+    assert info["extra"] == ["button_depth"] and info["delimiter"] == ","
+    assert info["metadata"] == demo.metadata and info["warnings"] == []
+    ms = describe_demo(FIXTURES / "warn_time_ms.csv")
+    assert len(ms["warnings"]) == 1 and "time in ms?" in ms["warnings"][0]
+    assert describe_demo(FIXTURES / "good_tab.csv")["delimiter"] == "\t"
+    with pytest.raises(CSVFormatError, match="did you mean 'time'"):
+        describe_demo(FIXTURES / "bad_typo_tme.csv")
+
+
+# --------------------------------------------------------------------------- calibration files
+
+
+def _calibration_pair(tmp_path, fs=200.0, swap=False):
+    rng = np.random.default_rng(5)
+    t = np.arange(600) / fs
+    rest = EMGRecording(
+        t, 0.01 * rng.normal(size=(600, 2)), ("biceps", "triceps"), metadata={"kind": "rest"}
+    )
+    mvc = EMGRecording(
+        t, 0.5 * rng.normal(size=(600, 2)), ("biceps", "triceps"), metadata={"kind": "mvc"}
+    )
+    pr, pm = tmp_path / "cal_rest.csv", tmp_path / "cal_mvc.csv"
+    write_emg_recording(pr, rest)
+    write_emg_recording(pm, mvc)
+    return pr, pm
+
+
+def test_read_calibration_accepts_emg_only_and_selects_channels(tmp_path):
+    from hsmmgmr.data import check_calibration, emg_rms, read_calibration
+
+    pr, pm = _calibration_pair(tmp_path)
+    rest = read_calibration(pr, "rest")
+    mvc = read_calibration(pm, "mvc", channels=["triceps", "biceps"])
+    assert mvc.emg_columns == ("triceps", "biceps")
+    np.testing.assert_array_equal(mvc.emg[:, 0], read_emg_recording(pm).channel("triceps"))
+    # RMS against numpy's std (population std of the mean-removed signal)
+    np.testing.assert_allclose(emg_rms(rest), rest.emg.std(axis=0), rtol=1e-12)
+    check_calibration(rest, mvc)  # channels matched by name, not position
+
+
+def test_read_calibration_refuses_a_demonstration(tmp_path):
+    from hsmmgmr.data import read_calibration
+
+    path = tmp_path / "demo_00.csv"
+    write_demo(path, make_demo())
+    # before: read_emg_recording took the demo's EMG stream silently
+    with pytest.raises(CSVFormatError) as info:
+        read_calibration(path, "rest")
+    msg = str(info.value)
+    assert "demo_00.csv" in msg and "a demonstration (joint columns q1..q7)" in msg
+    assert "rest calibration" in msg and info.value.column == "q1"
+
+
+def test_read_calibration_refuses_swapped_kind_envelopes_and_missing_channel(tmp_path):
+    from hsmmgmr.data import read_calibration
+
+    pr, pm = _calibration_pair(tmp_path)
+    with pytest.raises(CSVFormatError, match=r"cal_mvc\.csv.*kind=mvc.*swapped"):
+        read_calibration(pm, "rest")
+    with pytest.raises(CSVFormatError, match=r"cal_rest\.csv.*'emg_deltoid'.*no channel"):
+        read_calibration(pr, "rest", channels=["biceps", "deltoid"])
+    env = tmp_path / "env.csv"
+    env.write_text("time,env_biceps\n0,0.1\n0.005,0.2\n")
+    with pytest.raises(CSVFormatError, match="raw sEMG"):
+        read_calibration(env, "mvc")
+    with pytest.raises(ValueError, match="kind must be"):
+        read_calibration(pr, "max")
+
+
+def test_swapped_calibration_names_both_files_and_the_channel(tmp_path):
+    from hsmmgmr.data import check_calibration, read_calibration
+
+    pr, pm = _calibration_pair(tmp_path)
+    rest, mvc = read_calibration(pr, "rest"), read_calibration(pm, "mvc")
+    # the files given the other way round (metadata stripped, as a user's files may be)
+    swapped_rest = EMGRecording(mvc.time, mvc.emg, mvc.emg_columns, path=mvc.path)
+    swapped_mvc = EMGRecording(rest.time, rest.emg, rest.emg_columns, path=rest.path)
+    with pytest.raises(ValueError) as info:
+        check_calibration(swapped_rest, swapped_mvc)
+    msg = str(info.value)
+    assert "channel 'biceps'" in msg and "ch0" not in msg
+    assert str(pm) in msg and str(pr) in msg and "swapped" in msg
+    # one dead MVC channel: named by its name
+    dead = EMGRecording(
+        mvc.time,
+        np.column_stack([mvc.emg[:, 0], rest.emg[:, 1] * 0.5]),
+        mvc.emg_columns,
+        path=mvc.path,
+    )
+    with pytest.raises(ValueError, match="channel 'triceps'"):
+        check_calibration(rest, dead)
+    slow = EMGRecording(mvc.time * 2, mvc.emg, mvc.emg_columns, path=mvc.path)
+    with pytest.raises(ValueError, match="200 Hz.*100 Hz"):
+        check_calibration(rest, slow)
+    other = EMGRecording(mvc.time, mvc.emg, ("biceps", "deltoid"), path=mvc.path)
+    with pytest.raises(ValueError, match="channel 'deltoid' is only in"):
+        check_calibration(rest, other)
