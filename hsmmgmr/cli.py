@@ -2,12 +2,20 @@
 
 Sub-commands::
 
-    hsmmgmr fit DEMOS... --states K [--states-stiffness K2] [--stiffness-from-emg --preset P
-                --calibration-rest F --calibration-mvc F] --out model.npz
-    hsmmgmr reproduce model.npz (--start q1,...,q7 | --start-from DEMO.csv) --out traj.csv
-                [--duration S] [--simulate button|box]
+    hsmmgmr fit DEMOS... --states K [--states-stiffness K2] [--stiffness-from-emg
+                [--calibration-rest F --calibration-mvc F] (--preset P | --k-min .. --k-max ..)
+                [--urdf FILE --ee-frame NAME]] --out model.npz
+    hsmmgmr stiffness DEMOS... [--calibration-rest F --calibration-mvc F] [robot flags]
+                --out DIR
+    hsmmgmr reproduce model.npz (--start q1,...,qn | --start-from DEMO.csv) --out traj.csv
+                [--duration S] [--simulate button|box [--video out.gif]]
     hsmmgmr compare RESULTS.json...
     hsmmgmr plot model.npz DEMOS... --out DIR
+    hsmmgmr check DEMOS...
+
+DEMOS may name files or folders (every ``*.csv`` in a folder, sorted). Without ``--urdf`` the
+robot model is the built-in Panda (7 joints); demonstrations of another arm need
+``--urdf FILE --ee-frame NAME`` for the sEMG stiffness mapping and the equilibrium reference.
 
 A user error (a malformed CSV, a missing file, a bad argument) ends with exit status 1 (2 for
 an unparsable command line) and one line on stderr naming the problem; never a traceback.
@@ -50,33 +58,80 @@ def _floats(text: str, name: str) -> np.ndarray:
     return v
 
 
+def _warn(msg: str) -> None:
+    print(f"{PROG}: warning: {msg}", file=sys.stderr)
+
+
+def _robot(args, n_joints: int):
+    """The robot model of the command line: ``--urdf``, else the built-in Panda for 7-joint
+    demonstrations, else None (no model: kinematic use only)."""
+    from hsmmgmr.robots.model import RobotModel, panda_model
+
+    urdf = getattr(args, "urdf", None)
+    if urdf is not None:
+        if not args.ee_frame:
+            raise _UsageError("--urdf needs --ee-frame NAME (the end-effector frame)")
+        robot = RobotModel.from_urdf(urdf, args.ee_frame)
+        if robot.n_joints != n_joints:
+            raise ValueError(
+                f"{urdf}: the URDF has {robot.n_joints} joints, the demonstrations {n_joints}"
+            )
+        return robot
+    if getattr(args, "ee_frame", None):
+        raise _UsageError("--ee-frame needs --urdf FILE")
+    return panda_model() if n_joints == 7 else None
+
+
+def _limits(args):
+    from hsmmgmr.demo_stiffness import stiffness_limits
+
+    k_min = None if args.k_min is None else _floats(args.k_min, "--k-min")
+    k_max = None if args.k_max is None else _floats(args.k_max, "--k-max")
+    if (k_min is None) != (k_max is None):
+        raise _UsageError("give both --k-min and --k-max, or neither")
+    if k_min is not None and k_min.size != k_max.size:
+        raise _UsageError(f"--k-min has {k_min.size} values, --k-max {k_max.size}")
+    return stiffness_limits(args.preset, k_min, k_max)
+
+
+def _read_demos(paths):
+    from hsmmgmr.data import expand_demo_paths, read_demos
+
+    return read_demos([str(p) for p in expand_demo_paths(paths)])
+
+
 # ------------------------------------------------------------------------------- sub-commands
-def _demo_stiffness(demos, args):
+def _demo_stiffness(demos, args, robot, force: bool = False):
     """(stiffness per demo, calibration) from EMG if asked, else None (the demos' k are used)."""
-    if not getattr(args, "stiffness_from_emg", False):
+    if not (force or getattr(args, "stiffness_from_emg", False)):
         return None
-    from hsmmgmr.skill import stiffness_from_emg
+    from hsmmgmr.demo_stiffness import stiffness_from_emg
 
     return stiffness_from_emg(
         demos,
-        preset=args.preset,
+        preset=_limits(args),
         calibration_rest=args.calibration_rest,
         calibration_mvc=args.calibration_mvc,
         gamma=args.gamma,
         return_calibration=True,
+        robot=robot,
     )
 
 
 def _cmd_fit(args) -> int:
-    from hsmmgmr.data import read_demos
     from hsmmgmr.skill import Skill
 
-    demos = read_demos(args.demos)
-    print(f"read {len(demos)} demonstrations ({demos[0].n_joints} joints)")
-    ks_cal = _demo_stiffness(demos, args)
+    demos = _read_demos(args.demos)
+    robot = _robot(args, demos[0].n_joints)
+    print(
+        f"read {len(demos)} demonstrations ({demos[0].n_joints} joints); robot model: "
+        f"{'none (kinematic)' if robot is None else robot.source}"
+    )
+    ks_cal = _demo_stiffness(demos, args, robot)
     ks, cal = ks_cal if ks_cal is not None else (None, None)
     if ks is not None:
-        print(f"stiffness from EMG with preset {args.preset!r}, gamma={args.gamma:g}")
+        lim = "--k-min/--k-max" if args.k_min is not None else f"preset {args.preset!r}"
+        print(f"stiffness from EMG with the limits of {lim}, gamma={args.gamma:g}")
     k2 = args.states if args.states_stiffness is None else args.states_stiffness
     skill = Skill(
         n_states_motion=args.states,
@@ -85,13 +140,59 @@ def _cmd_fit(args) -> int:
         n_iter=args.iter,
         seed=args.seed,
     )
-    skill.fit(demos, stiffness=ks, progress=print, reference=args.reference, calibration=cal)
+    skill.fit(
+        demos,
+        stiffness=ks,
+        progress=print,
+        reference=args.reference,
+        calibration=cal,
+        robot=robot,
+    )
     path = skill.save(args.out)
     print(
         f"final log-likelihood: motion {skill.log_likelihood_motion_:.6g}, "
         f"stiffness {skill.log_likelihood_stiffness_:.6g}"
     )
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_stiffness(args) -> int:
+    from hsmmgmr.demo_stiffness import add_stiffness_columns
+
+    demos = _read_demos(args.demos)
+    robot = _robot(args, demos[0].n_joints)
+    ks, _ = _demo_stiffness(demos, args, robot, force=True)
+    paths = add_stiffness_columns(demos, ks, args.out)
+    for d, k, p in zip(demos, ks, paths, strict=True):
+        lo, hi = np.min(k, axis=0), np.max(k, axis=0)
+        rng = ", ".join(
+            f"k{j + 1} {a:.3g}..{b:.3g}" for j, (a, b) in enumerate(zip(lo, hi, strict=True))
+        )
+        print(f"{d.path}: {rng} Nm/rad -> {p}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from hsmmgmr.data import describe_demo, expand_demo_paths
+
+    for p in expand_demo_paths(args.demos):
+        info = describe_demo(p)
+        emg = info.get("emg_channels") or []
+        rate = info.get("rate_hz")
+        emg_txt = "none"
+        if emg:
+            er = info.get("emg_rate_hz")
+            emg_txt = f"{', '.join(emg)} ({info.get('emg_kind')}"
+            emg_txt += f", {er:.4g} Hz)" if er else ")"
+        print(
+            f"{p}: {info['joints']} joints, {info['samples']} samples over "
+            f"{info['duration_s']:.4g} s"
+            + (f" ({rate:.4g} Hz)" if rate else "")
+            + f"; columns {', '.join(info['columns'])}; sEMG: {emg_txt}"
+        )
+        for w in info.get("warnings", []):
+            _warn(w)
     return 0
 
 
@@ -113,14 +214,27 @@ def _cmd_reproduce(args) -> int:
         )
     if args.duration is not None and not args.duration > 0:
         raise _UsageError(f"--duration must be > 0 s, got {args.duration}")
+    if args.video is not None and args.simulate is None:
+        raise _UsageError("--video needs --simulate button|box")
+    dist, limit = skill.start_distance(q0), skill.start_distance_limit()
+    outside = dist > limit
+    if outside:
+        _warn(
+            f"the start pose lies outside the demonstrated range: Mahalanobis distance "
+            f"{dist:.3g} to the nearest state of the motion model (99.9 % of a state's own "
+            f"samples lie within {limit:.3g}); the demonstrations start near "
+            f"{','.join(f'{v:.3g}' for v in skill.q_start_)} rad"
+        )
     if args.simulate is None:
         r = reproduce_kinematic(skill, q0, duration=args.duration)
         demo = Demonstration(time=r["time"], q=r["q"], dq=r["dq"], k=r["k"])
         write_demo(args.out, demo)
+        acted = {k: v for k, v in r["guards"].items() if v}
         print(
             f"reproduced {r['time'][-1]:.2f} s ({r['time'].size} samples, kinematic, perfect "
             f"tracking); wrote {args.out}"
         )
+        _print_guards(acted, outside)
         return 0
     from hsmmgmr.robots.rollout import rollout
     from hsmmgmr.robots.scenes import BoxTask, ButtonTask
@@ -148,9 +262,30 @@ def _cmd_reproduce(args) -> int:
         f"{float(np.max(log.force_norm)):.2f} N; wrote {args.out}"
     )
     acted = {k: v for k, v in policy.guards().items() if v}
-    if acted:
-        print("bounds that acted: " + ", ".join(f"{k} {v}" for k, v in acted.items()))
+    _print_guards(acted, outside)
+    if args.video is not None:
+        from hsmmgmr.robots.render import render_rollout
+
+        try:
+            path = render_rollout(task, log, args.video)
+        except RuntimeError as exc:  # no OpenGL backend for MuJoCo's offscreen renderer
+            _warn(f"video skipped: {exc}")
+        else:
+            print(f"wrote {path}")
     return 0
+
+
+def _print_guards(acted: dict, outside: bool) -> None:
+    """Say whether the reference was limited (and by which bound) or extrapolated."""
+    counts = ", ".join(f"{k} {v}" for k, v in acted.items()) if acted else "none"
+    print(f"bounds that acted (ticks): {counts}")
+    if acted:
+        print("the reference was LIMITED by the bounds above; it is not the learned skill's")
+    if outside:
+        print(
+            "the start lies outside the demonstrations: the reproduction EXTRAPOLATES the model "
+            "and is not a reproduction of the demonstrated skill"
+        )
 
 
 _COMPARE_COLS = (
@@ -294,16 +429,15 @@ def plot_skill(
 
 
 def _cmd_plot(args) -> int:
-    from hsmmgmr.data import read_demos
     from hsmmgmr.skill import Skill
 
     skill = Skill.load(args.model)
-    demos = read_demos(args.demos)
+    demos = _read_demos(args.demos)
     if demos[0].n_joints != skill.n_joints_:
         raise _UsageError(
             f"the demonstrations have {demos[0].n_joints} joints, the model {skill.n_joints_}"
         )
-    ks_cal = _demo_stiffness(demos, args)
+    ks_cal = _demo_stiffness(demos, args, _robot(args, demos[0].n_joints))
     ks = ks_cal[0] if ks_cal is not None else None
     if ks is None:
         missing = [d.path for d in demos if d.k is None]
@@ -324,24 +458,56 @@ def _cmd_plot(args) -> int:
 
 
 # ------------------------------------------------------------------------------- the parser
-def _add_emg_options(p: argparse.ArgumentParser) -> None:
+def _add_robot_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("robot model (default: the built-in 7-joint Panda)")
+    g.add_argument("--urdf", metavar="FILE", help="URDF of the arm the demos were recorded on")
+    g.add_argument("--ee-frame", metavar="NAME", help="end-effector frame of --urdf")
+
+
+def _add_emg_options(p: argparse.ArgumentParser, switch: bool = True) -> None:
     g = p.add_argument_group("stiffness from sEMG (instead of k1..kn columns)")
-    g.add_argument(
-        "--stiffness-from-emg",
-        action="store_true",
-        help="derive joint stiffness from the demos' raw biceps/triceps EMG columns",
-    )
+    if switch:
+        g.add_argument(
+            "--stiffness-from-emg",
+            action="store_true",
+            help="derive joint stiffness from the demos' raw biceps/triceps EMG columns",
+        )
     g.add_argument(
         "--preset",
         default="button",
         choices=("button", "box"),
-        help="stiffness limits of the paper's task (default: button)",
+        help="stiffness limits of the paper's task (Panda; default: button)",
+    )
+    g.add_argument(
+        "--k-min", metavar="a,b,...", help="lowest joint stiffness, Nm/rad, one per joint"
+    )
+    g.add_argument(
+        "--k-max", metavar="a,b,...", help="highest joint stiffness, Nm/rad, one per joint"
     )
     g.add_argument("--calibration-rest", metavar="F", help="rest EMG recording (CSV)")
     g.add_argument("--calibration-mvc", metavar="F", help="maximum voluntary contraction EMG (CSV)")
     g.add_argument(
         "--gamma", type=float, default=15.0, help="robot/human stiffness ratio (default 15)"
     )
+    _add_robot_options(p)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("hsmmgmr")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "unknown"
+
+
+def _common(sub, name: str, **kwargs) -> argparse.ArgumentParser:
+    """A sub-command parser that also accepts ``--debug`` after the sub-command."""
+    p = sub.add_parser(name, **kwargs)
+    p.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
+    )
+    return p
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -352,10 +518,12 @@ def build_parser() -> argparse.ArgumentParser:
         "method on CSV demonstrations, reproduce, compare study results, plot.",
     )
     ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    demos_help = "demonstration CSV files or folders (all *.csv in a folder)"
 
-    p = sub.add_parser("fit", help="train the motion and stiffness HSMMs on CSV demonstrations")
-    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help="demonstration files")
+    p = _common(sub, "fit", help="train the motion and stiffness HSMMs on CSV demonstrations")
+    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
     p.add_argument(
         "--states", type=int, required=True, metavar="K", help="states of the motion model"
     )
@@ -383,7 +551,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_emg_options(p)
     p.set_defaults(func=_cmd_fit)
 
-    p = sub.add_parser("reproduce", help="reproduce a trained skill from a start pose")
+    p = _common(
+        sub,
+        "stiffness",
+        help="joint stiffness from the demos' sEMG, written as k1..kn columns for inspection",
+    )
+    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
+    p.add_argument("--out", required=True, metavar="DIR", help="folder: DIR/<file name> per demo")
+    _add_emg_options(p, switch=False)
+    p.set_defaults(func=_cmd_stiffness)
+
+    p = _common(sub, "check", help="validate demonstrations and print what they hold")
+    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
+    p.set_defaults(func=_cmd_check)
+
+    p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
     p.add_argument("model", metavar="model.npz")
     p.add_argument("--start", metavar="q1,...,qn", help="start joint angles [rad]")
     p.add_argument("--start-from", metavar="DEMO.csv", help="start at the first pose of a demo")
@@ -393,16 +575,19 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("button", "box"),
         help="run it on the simulated Panda in that scene instead of kinematically",
     )
+    p.add_argument(
+        "--video", metavar="out.gif", help="with --simulate: render the rollout (GIF or MP4)"
+    )
     p.add_argument("--out", required=True, metavar="traj.csv", help="output trajectory CSV")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("compare", help="tables of success, SCC and RMSE across results.json files")
+    p = _common(sub, "compare", help="tables of success, SCC and RMSE across results.json files")
     p.add_argument("results", nargs="+", metavar="results.json")
     p.set_defaults(func=_cmd_compare)
 
-    p = sub.add_parser("plot", help="learned stiffness vs angle and vs time with the demos")
+    p = _common(sub, "plot", help="learned stiffness vs angle and vs time with the demos")
     p.add_argument("model", metavar="model.npz")
-    p.add_argument("demos", nargs="+", metavar="DEMO.csv")
+    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder for PNG figures")
     p.add_argument("--joints", metavar="j1,j2", help="1-based joints to plot (default all)")
     _add_emg_options(p)
@@ -415,7 +600,7 @@ def _check_counts(args) -> None:
         v = getattr(args, name, None)
         if v is not None and v < 1:
             raise _UsageError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
-    if getattr(args, "stiffness_from_emg", False):
+    if getattr(args, "stiffness_from_emg", False) or args.command == "stiffness":
         if (args.calibration_rest is None) != (args.calibration_mvc is None):
             raise _UsageError("give both --calibration-rest and --calibration-mvc, or neither")
 

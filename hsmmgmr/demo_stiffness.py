@@ -114,8 +114,8 @@ def stiffness_from_emg(
     if limits.k_min.size != n:
         raise ValueError(
             f"{where0}: the demonstrations have {n} joints but the stiffness limits have "
-            f"{limits.k_min.size} values per joint (preset {preset!r} is for the 7-joint Panda); "
-            f"give --k-min and --k-max with {n} values each (StiffnessLimits in Python)"
+            f"{limits.k_min.size} values (the presets are for the 7-joint Panda); give --k-min "
+            f"and --k-max with {n} values each (stiffness_limits(k_min=, k_max=) in Python)"
         )
     if jacobian is None:
         if robot is None:
