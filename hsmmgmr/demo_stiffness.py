@@ -59,17 +59,6 @@ def stiffness_limits(
     )
 
 
-def _read_calibration(path: str | Path, what: str):
-    from hsmmgmr.data import read_emg_recording
-
-    rec = read_emg_recording(path)
-    if rec.emg_kind != "raw":
-        raise ValueError(
-            f"{rec.path}: the {what} calibration recording must hold raw emg_* columns"
-        )
-    return rec
-
-
 def stiffness_from_emg(
     demos: Sequence,
     preset: str | StiffnessLimits = "button",
@@ -137,8 +126,11 @@ def stiffness_from_emg(
     mapper = StiffnessMapper(preset=limits, gamma=gamma)
     calib = None  # self-calibration of each demo
     if calibration_rest is not None:
-        rest = _read_calibration(calibration_rest, "rest")
-        mvc = _read_calibration(calibration_mvc, "MVC")
+        from hsmmgmr.data import check_calibration, read_calibration
+
+        rest = read_calibration(calibration_rest, kind="rest")
+        mvc = read_calibration(calibration_mvc, kind="mvc")
+        check_calibration(rest, mvc)  # names the file and the channel (swapped files, ...)
         fs = (rest.time.size - 1) / (rest.time[-1] - rest.time[0])
         try:
             calib = Calibration.from_recordings(
