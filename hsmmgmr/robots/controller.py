@@ -38,9 +38,13 @@ configuration-dependent inertia ``M(q)``. Three damping designs are offered:
     fixed mode with the scene's ``armature`` (:data:`hsmmgmr.robots.scenes.FR3_ARMATURE`), see
     docs/robots.md.
 
-Every design is computed by one per-tick method, :meth:`ImpedanceController.tick` (no input
-checks; the rollout's 1 kHz loop calls it); :meth:`ImpedanceController.torque_from_dynamics`
-checks its inputs and calls it, :meth:`ImpedanceController.torque` adds Pinocchio's M(q) and h.
+The control law is one per-tick method, :meth:`ImpedanceController.tick` (no input checks; the
+rollout's 1 kHz loop calls it). The damping design is *held* between ticks and recomputed
+(:meth:`ImpedanceController.design`) when the stiffness changes, i.e. at the policy rate, or
+when the configuration has moved more than ``redesign_dq`` (:data:`REDESIGN_DQ`) from where it
+was made: the generalised eigenproblem costs ~10 us, the matrix-vector work of the tick ~2 us.
+:meth:`ImpedanceController.torque_from_dynamics` checks its inputs, designs at the given state
+and ticks; :meth:`ImpedanceController.torque` adds Pinocchio's M(q) and h.
 
 The torque is computed from the *controller's* model (Pinocchio). The rollout can instead pass
 MuJoCo's own M(q) and bias torques (:meth:`ImpedanceController.torque_from_dynamics`); the two
@@ -50,14 +54,17 @@ models agree to ~1e-13 (tests/robots/test_panda.py).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dsygv as _dsygv
 
+from hsmmgmr._validate import matrix, vector
 from hsmmgmr.robots.panda import Panda
 
 __all__ = [
     "DAMPING_MODES",
     "LIBFRANKA_D_GAINS",
     "LIBFRANKA_K_GAINS",
+    "REDESIGN_DQ",
     "ImpedanceController",
     "closed_loop_damping_ratios",
     "damping_diagonal",
@@ -66,6 +73,18 @@ __all__ = [
 ]
 
 DAMPING_MODES = ("eigen", "diagonal", "fixed")
+
+#: Default ``redesign_dq`` of :class:`ImpedanceController`, rad: the held damping design is
+#: recomputed once the configuration has moved this far (Euclidean norm over the 7 joints)
+#: from where it was made, even if the stiffness did not change. Why 0.02 rad: M(q) changes
+#: by O(||dq||) relative, and so does the damping ratio of the held design; over random Panda
+#: configurations (a quarter of them near the q2 = 0 singularity), random directions of norm
+#: 0.02 rad and stiffness 0.05-2x the button preset, the smallest damping ratio of the
+#: linearised closed loop with the held D was 0.98 (0.955 at 0.05 rad, 0.90 at 0.1 rad;
+#: tests/robots/test_controller.py checks >= 0.97). In a rollout the stiffness changes at
+#: every policy tick of a learned policy, so the design is recomputed at the policy rate
+#: (100 Hz) and this bound only matters for slow policies or a constant stiffness.
+REDESIGN_DQ = 0.02
 
 
 def _frozen(x) -> np.ndarray:
@@ -133,9 +152,12 @@ def damping_diagonal(k, M, zeta: float = 1.0) -> np.ndarray:
     ndarray, shape (n, n)
         Diagonal damping matrix, N m s/rad.
     """
-    k = np.asarray(k, dtype=np.float64)
-    M = np.asarray(M, dtype=np.float64)
-    return np.diag(2.0 * zeta * np.sqrt(np.maximum(k, 0.0) * np.diag(M)))
+    return np.diag(_diagonal_gains(np.asarray(k, dtype=np.float64), np.asarray(M), zeta))
+
+
+def _diagonal_gains(k: np.ndarray, M: np.ndarray, zeta: float) -> np.ndarray:
+    """The diagonal of :func:`damping_diagonal`, ``2 zeta sqrt(k_i M_ii)``, shape (n,)."""
+    return 2.0 * zeta * np.sqrt(np.maximum(k, 0.0) * np.diag(M))
 
 
 def impedance_torque(q, dq, q_cmd, dq_cmd, k, D, tau_dyn, tau_max=None) -> np.ndarray:
@@ -189,24 +211,6 @@ def closed_loop_damping_ratios(k, M, D) -> np.ndarray:
     return -lam.real / np.abs(lam)
 
 
-def _vec(name: str, x, n: int = 7) -> np.ndarray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf: {arr}")
-    return arr
-
-
-def _mat(name: str, x, n: int = 7) -> np.ndarray:
-    arr = np.ascontiguousarray(x, dtype=np.float64)
-    if arr.shape != (n, n):
-        raise ValueError(f"{name} must have shape ({n}, {n}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
-
-
 class ImpedanceController:
     """Variable-impedance joint controller, eq. (22), critically damped w.r.t. M(q).
 
@@ -226,10 +230,25 @@ class ImpedanceController:
     d_gains : array_like, shape (7,), optional
         Constant joint damping, N m s/rad, >= 0; required with ``damping="fixed"`` (e.g.
         :data:`LIBFRANKA_D_GAINS`) and rejected otherwise.
+    redesign_dq : float
+        Configuration change, rad (Euclidean norm over the joints), after which :meth:`tick`
+        recomputes the held damping design although the stiffness did not change (default
+        :data:`REDESIGN_DQ`; 0 recomputes it whenever q moved, i.e. the per-tick design).
+
+    Attributes
+    ----------
+    n_designs : int
+        Number of damping designs computed since construction or :meth:`reset`.
 
     Notes
     -----
     Stiffness must be finite and >= 0; a negative stiffness raises ValueError.
+
+    The damping design (``D`` of "eigen", the per-joint gains of "diagonal") is *held* between
+    ticks: :meth:`tick` recomputes it only when ``k`` differs from the stiffness it was designed
+    for (at most once per policy tick in a rollout) or when ``||q - q_design|| > redesign_dq``.
+    The 1 kHz step is then matrix-vector work only. See :data:`REDESIGN_DQ` for what the hold
+    costs in damping ratio.
 
     Examples
     --------
@@ -246,18 +265,22 @@ class ImpedanceController:
         damping: str = "eigen",
         *,
         zeta: float = 1.0,
-        tau_max=None,
+        tau_max: ArrayLike | None = None,
         compensate_coriolis: bool = True,
-        d_gains=None,
+        d_gains: ArrayLike | None = None,
+        redesign_dq: float = REDESIGN_DQ,
     ) -> None:
         if damping not in DAMPING_MODES:
             raise ValueError(f"damping must be one of {DAMPING_MODES}, got {damping!r}")
         if not (np.isfinite(zeta) and zeta > 0):
             raise ValueError(f"zeta must be > 0, got {zeta}")
+        if not (np.isfinite(redesign_dq) and redesign_dq >= 0):
+            raise ValueError(f"redesign_dq must be a finite number >= 0 (rad), got {redesign_dq}")
+        n = panda.nq
         if damping == "fixed":
             if d_gains is None:
                 raise ValueError("d_gains (7,) N m s/rad is required with damping='fixed'")
-            d_gains = _vec("d_gains", d_gains, panda.nq)
+            d_gains = vector("d_gains", d_gains, n).copy()
             if np.any(d_gains < 0):
                 raise ValueError(f"d_gains must be >= 0 (N m s/rad), got {d_gains}")
             d_gains.setflags(write=False)
@@ -267,16 +290,65 @@ class ImpedanceController:
         self.damping = damping
         self.zeta = float(zeta)
         self.d_gains = d_gains
-        self.tau_max = (
-            panda.tau_max.copy() if tau_max is None else _vec("tau_max", tau_max, panda.nq)
-        )
+        self.tau_max = panda.tau_max.copy() if tau_max is None else vector("tau_max", tau_max, n)
         self.compensate_coriolis = bool(compensate_coriolis)
-        self._two_zeta = 2.0 * self.zeta
+        self.redesign_dq = float(redesign_dq)
+        self._redesign_sq = self.redesign_dq**2
         self._neg_tau_max = -self.tau_max
-        # diag(k) for dsygv, rewritten in place (off-diagonal stays 0); dsygv copies its inputs.
-        self._kmat = np.zeros((panda.nq, panda.nq))
-        self._kdiag = self._kmat.reshape(-1)[:: panda.nq + 1]
         self._mode = DAMPING_MODES.index(damping)
+        self._q_design = np.zeros(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the held damping design (the next :meth:`tick` computes a new one)."""
+        n = self.panda.nq
+        self._k_design: list[float] | None = None
+        # The held law as one (n, 2n) gain matrix G = [diag(k) | D] applied to the stacked
+        # error [q_cmd - q; dq_cmd - dq] (one matrix-vector product per tick).
+        self._G = np.zeros((n, 2 * n))
+        self._err = np.zeros(2 * n)
+        self._err_q, self._err_dq = self._err[:n], self._err[n:]
+        self._tau = np.zeros(n)
+        self.n_designs = 0
+
+    def design(self, q: np.ndarray, k: np.ndarray, M: np.ndarray) -> None:
+        """Compute and hold the damping design for stiffness ``k`` at configuration ``q``.
+
+        No input checks (the rollout's path; :meth:`torque_from_dynamics` checks them).
+
+        Parameters
+        ----------
+        q : ndarray, shape (7,)
+            Configuration the design is made at, rad (the reference of the ``redesign_dq``
+            test).
+        k : ndarray, shape (7,)
+            Joint stiffness, N m/rad, finite and >= 0.
+        M : ndarray, shape (7, 7)
+            Joint-space inertia at ``q``, kg m^2, symmetric positive definite (ignored by
+            "fixed").
+
+        Raises
+        ------
+        ValueError
+            "eigen" only: if LAPACK reports M not positive definite.
+        """
+        n = self.panda.nq
+        G = np.zeros((n, 2 * n))
+        G[:, :n].flat[:: n + 1] = k
+        if self._mode == 0:
+            G[:, n:] = damping_eigen(k, M, self.zeta)
+        elif self._mode == 1:
+            G[:, n:].flat[:: n + 1] = _diagonal_gains(k, M, self.zeta)
+        else:
+            G[:, n:].flat[:: n + 1] = self.d_gains
+        self._G = G
+        self._q_design[:] = q
+        self._k_design = k.tolist()
+        self.n_designs += 1
+
+    def damping_matrix(self, q: ArrayLike, k: ArrayLike) -> np.ndarray:
+        """D(q) for stiffness ``k`` (7,) at configuration ``q`` (7,), N m s/rad, (7, 7)."""
+        return self._damp(self._k(k), self.panda.mass_matrix(q), self.zeta)
 
     def _damp(self, k: np.ndarray, M: np.ndarray, zeta: float) -> np.ndarray:
         if self.damping == "eigen":
@@ -285,33 +357,73 @@ class ImpedanceController:
             return damping_diagonal(k, M, zeta)
         return np.diag(self.d_gains)
 
-    def _damping_unchecked(self, Kmat: np.ndarray, k: np.ndarray, M: np.ndarray) -> np.ndarray:
-        """D for already validated ``k`` (with ``Kmat = diag(k)``), N m s/rad, (7, 7)."""
-        if self.damping == "eigen":
-            w, Phi, info = _dsygv(Kmat, M)
-            if info != 0:
-                raise ValueError(f"mass matrix M is not positive definite (dsygv info={info})")
-            MP = M @ Phi
-            return (MP * (self._two_zeta * np.sqrt(np.abs(w)))) @ MP.T
-        if self.damping == "diagonal":
-            return np.diag(self._two_zeta * np.sqrt(k * M.diagonal()))
-        return np.diag(self.d_gains)
-
-    def damping_matrix(self, q, k) -> np.ndarray:
-        """D(q) for stiffness ``k`` (7,) at configuration ``q`` (7,), N m s/rad, (7, 7)."""
-        return self._damp(self._k(k), self.panda.mass_matrix(q), self.zeta)
-
-    def _k(self, k) -> np.ndarray:
-        k = _vec("k", k)
+    def _k(self, k: ArrayLike) -> np.ndarray:
+        k = vector("k", k, self.panda.nq)
         if np.any(k < 0):
             raise ValueError(f"stiffness k must be >= 0 (N m/rad), got {k}")
         return k
 
-    def tick(self, q, dq, q_cmd, dq_cmd, k, M, h) -> np.ndarray:
-        """Eq. (22) for one control tick, without input checks (the 1 kHz loop's path).
+    def update(self, q: np.ndarray, k: np.ndarray, M: np.ndarray) -> bool:
+        """Recompute the held damping design if it is stale; call at the policy rate.
 
-        ``tau = k (q_cmd - q) + D (dq_cmd - dq) + h`` clipped to ``+/- tau_max``, with D of
-        the controller's damping design from ``k`` and ``M``.
+        Stale means: none yet, ``k`` differs from the stiffness it was made for, or
+        ``||q - q_design|| > redesign_dq`` (eigen and diagonal designs; the fixed one does not
+        depend on q). No input checks. Same parameters as :meth:`design`.
+
+        Returns
+        -------
+        bool
+            Whether the design was recomputed.
+        """
+        if k.tolist() != self._k_design:
+            self.design(q, k, M)
+            return True
+        if self._mode != 2:
+            e = q - self._q_design
+            if e.dot(e) > self._redesign_sq:
+                self.design(q, k, M)
+                return True
+        return False
+
+    def apply(self, q, dq, q_cmd, dq_cmd, h, out: np.ndarray | None = None) -> np.ndarray:
+        """Eq. (22) with the held design: matrix-vector work only, no checks (1 kHz path).
+
+        ``tau = k (q_cmd - q) + D (dq_cmd - dq) + h`` clipped to ``+/- tau_max``, with ``k`` and
+        ``D`` of the last :meth:`design` (raises ValueError if there is none yet).
+
+        Parameters
+        ----------
+        q, dq : ndarray, shape (7,)
+            Measured joint angles (rad) and velocities (rad/s); float64.
+        q_cmd, dq_cmd : ndarray, shape (7,)
+            Commanded joint angles (rad) and velocities (rad/s); float64.
+        h : ndarray, shape (7,)
+            Compensation torque (gravity + Coriolis, or gravity only), N m.
+        out : ndarray, shape (7,), optional
+            Where to write the torque (e.g. MuJoCo's ``qfrc_applied[:7]``); a new array if None.
+
+        Returns
+        -------
+        ndarray, shape (7,)
+            The torque command, N m, within ``+/- tau_max`` (``out`` if given).
+        """
+        if self._k_design is None:
+            raise ValueError("no damping design yet: call design(q, k, M) or tick(...) first")
+        np.subtract(q_cmd, q, out=self._err_q)
+        np.subtract(dq_cmd, dq, out=self._err_dq)
+        tau = self._G.dot(self._err, out=self._tau)
+        tau += h
+        np.minimum(tau, self.tau_max, out=tau)
+        if out is None:
+            return np.maximum(tau, self._neg_tau_max)
+        return np.maximum(tau, self._neg_tau_max, out=out)
+
+    def tick(self, q, dq, q_cmd, dq_cmd, k, M, h) -> np.ndarray:
+        """Eq. (22) for one control tick, without input checks: :meth:`update` then :meth:`apply`.
+
+        ``tau = k (q_cmd - q) + D (dq_cmd - dq) + h`` clipped to ``+/- tau_max``, with D the
+        held damping design, recomputed first when ``k`` differs from the stiffness it was made
+        for or ``||q - q_design|| > redesign_dq``.
 
         Parameters
         ----------
@@ -322,8 +434,8 @@ class ImpedanceController:
         k : ndarray, shape (7,)
             Joint stiffness, N m/rad, finite and >= 0 (not checked).
         M : ndarray, shape (7, 7)
-            Joint-space inertia, kg m^2, symmetric positive definite (used by "eigen" and
-            "diagonal"; ignored by "fixed").
+            Joint-space inertia at ``q``, kg m^2, symmetric positive definite (read only when
+            the design is recomputed; ignored by "fixed").
         h : ndarray, shape (7,)
             Compensation torque (gravity + Coriolis, or gravity only), N m.
 
@@ -337,27 +449,12 @@ class ImpedanceController:
         ValueError
             "eigen" only: if LAPACK reports M not positive definite.
         """
-        mode = self._mode
-        if mode == 0:
-            # D = (M Phi) diag(2 zeta sqrt(lambda)) (M Phi)^T applied as three mat-vecs.
-            self._kdiag[:] = k
-            w, Phi, info = _dsygv(self._kmat, M)
-            if info != 0:
-                raise ValueError(f"mass matrix M is not positive definite (dsygv info={info})")
-            MP = M @ Phi
-            tau = MP @ (np.sqrt(np.abs(w)) * self._two_zeta * ((dq_cmd - dq) @ MP))
-        elif mode == 1:
-            tau = self._two_zeta * np.sqrt(k * M.diagonal()) * (dq_cmd - dq)
-        else:
-            tau = self.d_gains * (dq_cmd - dq)
-        tau += k * (q_cmd - q)
-        tau += h
-        np.minimum(tau, self.tau_max, out=tau)
-        np.maximum(tau, self._neg_tau_max, out=tau)
-        return tau
+        self.update(q, k, M)
+        return self.apply(q, dq, q_cmd, dq_cmd, h)
 
-    def torque(self, q, dq, q_cmd, dq_cmd, k) -> np.ndarray:
-        """Joint torque of eq. (22) from the Pinocchio model.
+    def torque(self, q: ArrayLike, dq: ArrayLike, q_cmd: ArrayLike, dq_cmd: ArrayLike,
+               k: ArrayLike) -> np.ndarray:  # fmt: skip
+        """Joint torque of eq. (22) from the Pinocchio model, with the damping designed at ``q``.
 
         Parameters
         ----------
@@ -373,8 +470,9 @@ class ImpedanceController:
         ndarray, shape (7,)
             Torque command, N m, within ``+/- tau_max``.
         """
-        q = _vec("q", q)
-        dq = _vec("dq", dq)
+        n = self.panda.nq
+        q = vector("q", q, n)
+        dq = vector("dq", dq, n)
         M = self.panda.mass_matrix(q)
         if self.compensate_coriolis:
             h = self.panda.nonlinear_effects(q, dq)
@@ -382,18 +480,24 @@ class ImpedanceController:
             h = self.panda.gravity(q)
         return self.torque_from_dynamics(q, dq, q_cmd, dq_cmd, k, M, h)
 
-    def torque_from_dynamics(self, q, dq, q_cmd, dq_cmd, k, M, h) -> np.ndarray:
+    def torque_from_dynamics(self, q: ArrayLike, dq: ArrayLike, q_cmd: ArrayLike,
+                             dq_cmd: ArrayLike, k: ArrayLike, M: ArrayLike,
+                             h: ArrayLike) -> np.ndarray:  # fmt: skip
         """Eq. (22) with externally supplied ``M`` (7, 7) and compensation torque ``h`` (7,).
 
-        Checks every input (shape, finiteness, ``k >= 0``; ValueError naming the argument) and
-        calls :meth:`tick`. The rollout passes MuJoCo's M(q) and ``qfrc_bias`` (= C dq + g),
-        which agree with Pinocchio's to ~1e-13. Same parameters and return as :meth:`torque`.
+        Checks every input (shape, finiteness, ``k >= 0``; ValueError naming the argument),
+        computes the damping design at this state (:meth:`design`, which the controller then
+        holds) and calls :meth:`tick`: the torque of the per-tick design. The rollout passes
+        MuJoCo's M(q) and ``qfrc_bias`` (= C dq + g), which agree with Pinocchio's to ~1e-13.
+        Same parameters and return as :meth:`torque`.
         """
-        q = _vec("q", q)
-        dq = _vec("dq", dq)
-        q_cmd = _vec("q_cmd", q_cmd)
-        dq_cmd = _vec("dq_cmd", dq_cmd)
+        n = self.panda.nq
+        q = vector("q", q, n)
+        dq = vector("dq", dq, n)
+        q_cmd = vector("q_cmd", q_cmd, n)
+        dq_cmd = vector("dq_cmd", dq_cmd, n)
         k = self._k(k)
-        M = _mat("M", M)
-        h = _vec("h", h)
+        M = matrix("M", M, n)
+        h = vector("h", h, n)
+        self.design(q, k, M)
         return self.tick(q, dq, q_cmd, dq_cmd, k, M, h)

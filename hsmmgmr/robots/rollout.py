@@ -23,6 +23,7 @@ above 10x the URDF limits) stops early: the log holds the samples before the div
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import scipy.linalg
 
 from hsmmgmr.robots.controller import ImpedanceController
 from hsmmgmr.robots.scenes import Scene, make_scene
@@ -272,7 +274,16 @@ class TrajectoryPolicy:
         return Q[j] + a * (Q[j + 1] - Q[j]), self.slopes[j], K[j] + a * (K[j + 1] - K[j])
 
 
-def _check_policy_output(out, t: float):
+def _check_policy_output(out, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(q_cmd, dq_cmd, k)`` as rows of one new float64 (3, 7) array (the policy may reuse
+    its buffers), checked: shapes, finite, ``k >= 0``."""
+    try:
+        arr = np.array(out, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    # Fast path: one array, one finiteness test (a sum is finite only if every term is).
+    if arr is not None and arr.shape == (3, 7) and math.isfinite(arr.sum()) and arr[2].min() >= 0:
+        return arr[0], arr[1], arr[2]
     try:
         q_cmd, dq_cmd, k = out
     except (TypeError, ValueError) as err:
@@ -281,17 +292,15 @@ def _check_policy_output(out, t: float):
         ) from err
     res = []
     for name, v in (("q_cmd", q_cmd), ("dq_cmd", dq_cmd), ("k", k)):
-        arr = np.array(v, dtype=np.float64)  # copy: the policy may reuse its buffers
-        if arr.shape != (7,):
-            raise ValueError(
-                f"policy returned {name} of shape {arr.shape} at t={t:.3f} s; need (7,)"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"policy returned non-finite {name} at t={t:.3f} s: {arr}")
-        res.append(arr)
+        a = np.array(v, dtype=np.float64)
+        if a.shape != (7,):
+            raise ValueError(f"policy returned {name} of shape {a.shape} at t={t:.3f} s; need (7,)")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"policy returned non-finite {name} at t={t:.3f} s: {a}")
+        res.append(a)
     if np.any(res[2] < 0):
         raise ValueError(f"policy returned negative stiffness k at t={t:.3f} s: {res[2]}")
-    return res
+    return res[0], res[1], res[2]
 
 
 def _warn_if_fixed_damping_unstable(scene: Scene, ctrl: ImpedanceController, dt: float) -> None:
@@ -301,8 +310,6 @@ def _warn_if_fixed_damping_unstable(scene: Scene, ctrl: ImpedanceController, dt:
     ``d / m < 2 / dt``; the largest generalised eigenvalue of ``(diag(d_gains), M(q0))`` is that
     rate. (No clamp: the fix is a physical model with rotor inertia, see ``FR3_ARMATURE``.)
     """
-    import scipy.linalg
-
     M = scene.mass_matrix()
     rate = float(scipy.linalg.eigh(np.diag(ctrl.d_gains), M, eigvals_only=True).max())
     if rate * dt >= 2.0:
@@ -312,8 +319,108 @@ def _warn_if_fixed_damping_unstable(scene: Scene, ctrl: ImpedanceController, dt:
             f"{2 / dt:.0f} 1/s (inertia too small; the URDF has no rotor inertia: "
             "make_scene(task, armature=FR3_ARMATURE))",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
+
+
+def _periods(duration: float, dt: float, policy_dt: float, log_dt: float) -> tuple[int, int, int]:
+    """Number of physics steps, steps per policy call and steps per log sample."""
+    for name, v in (
+        ("duration", duration),
+        ("dt", dt),
+        ("policy_dt", policy_dt),
+        ("log_dt", log_dt),
+    ):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number of seconds, got {v}")
+    n_pol = round(policy_dt / dt)
+    n_log = round(log_dt / dt)
+    if (
+        n_pol < 1
+        or abs(n_pol * dt - policy_dt) > 1e-9
+        or n_log < 1
+        or abs(n_log * dt - log_dt) > 1e-9
+    ):
+        raise ValueError(
+            f"policy_dt ({policy_dt}) and log_dt ({log_dt}) must be integer multiples of dt ({dt})"
+        )
+    return round(duration / dt), n_pol, n_log
+
+
+def _controller(controller, scene: Scene) -> ImpedanceController:
+    if isinstance(controller, ImpedanceController):
+        return controller
+    if controller == "fixed":
+        raise ValueError(
+            "controller='fixed' needs d_gains: pass ImpedanceController(panda, 'fixed', "
+            "d_gains=...)"
+        )
+    return ImpedanceController(scene.panda, damping=controller)
+
+
+def _perturbations(perturbation) -> list:
+    if perturbation is None:
+        perts = []
+    elif isinstance(perturbation, (list, tuple)):
+        perts = list(perturbation)
+    else:
+        perts = [perturbation]
+    for pert in perts:
+        if not (callable(getattr(pert, "apply", None)) and callable(getattr(pert, "reset", None))):
+            raise ValueError(
+                f"perturbation must have apply(scene, t) and reset(), got {type(pert).__name__}"
+            )
+    return perts
+
+
+_JOINT_FIELDS = ("q", "dq", "q_cmd", "dq_cmd", "k", "tau")
+
+
+class _LogBuffer:
+    """Preallocated log arrays; a sample is written in two halves around ``mj_step2``.
+
+    The six (7,) joint quantities of a sample go into one (42,) row with one call.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.joint = np.zeros((n, len(_JOINT_FIELDS), 7))
+        self._rows = self.joint.reshape(n, -1)
+        shapes = {name: () for name in ("time", "force_norm", "touch_force")}
+        shapes.update({"ee_quat": (4,), "object_quat": (4,)})
+        shapes.update({n: (3,) for n in ("ee_pos", "contact_force", "object_pos")})
+        shapes["perturbation_force"] = (3,)
+        self.arrays = {name: np.zeros((n, *shape)) for name, shape in shapes.items()}
+        self.n_done = 0
+
+    def before_step(self, j, t, q, dq, q_cmd, dq_cmd, k, tau, scene: Scene) -> None:
+        a = self.arrays
+        a["time"][j] = t
+        np.concatenate((q, dq, q_cmd, dq_cmd, k, tau), out=self._rows[j])
+        a["ee_pos"][j], a["ee_quat"][j] = scene.ee_pose()
+        a["object_pos"][j] = scene.object_pos()
+        a["object_quat"][j] = scene.object_quat()
+
+    def after_step(self, j: int, scene: Scene) -> None:
+        # Contact forces exist once the constraint solver of this step has run (mj_step2):
+        # they are the forces acting during the step that starts at the logged time.
+        a = self.arrays
+        f = scene.contact_force()
+        a["contact_force"][j] = f
+        a["force_norm"][j] = math.sqrt(f.dot(f))  # = np.linalg.norm(f), bit for bit
+        a["touch_force"][j] = scene.touch_force()
+        self.n_done = j + 1
+
+    def finish(self, diverged: bool) -> dict[str, np.ndarray]:
+        """The logged samples as RolloutLog fields (after a divergence: the finite rows)."""
+        n = min(self.n_done, len(self.joint))
+        if diverged:
+            # The last logged sample may already be corrupt; keep only finite rows.
+            q, tau = self.joint[:n, 0], self.joint[:n, 5]
+            ok = np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(tau), axis=1)
+            n = int(np.argmin(ok)) if not ok.all() else n
+        out = {name: self.joint[:n, c].copy() for c, name in enumerate(_JOINT_FIELDS)}
+        out.update({name: v[:n].copy() for name, v in self.arrays.items()})
+        return {name: out[name] for name in _ARRAY_FIELDS}
 
 
 def rollout(
@@ -353,7 +460,8 @@ def rollout(
     controller : {"eigen", "diagonal"} or ImpedanceController
         Damping design of eq. (22) or a ready controller (e.g. ``damping="fixed"`` with
         libfranka's gains for stiff joint position control); its :meth:`~hsmmgmr.robots.\
-controller.ImpedanceController.tick` is called every step.
+controller.ImpedanceController.tick` is called every step (its held damping design is reset
+        first).
     scene : Scene, optional
         A scene of ``task`` to reuse (it is reset); must have timestep ``dt``.
     dynamics : {"mujoco", "pinocchio"}
@@ -373,25 +481,7 @@ controller.ImpedanceController.tick` is called every step.
     RolloutLog
     """
     duration = float(task.duration if duration is None else duration)
-    for name, v in (
-        ("duration", duration),
-        ("dt", dt),
-        ("policy_dt", policy_dt),
-        ("log_dt", log_dt),
-    ):
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive number of seconds, got {v}")
-    n_pol = round(policy_dt / dt)
-    n_log = round(log_dt / dt)
-    if (
-        n_pol < 1
-        or abs(n_pol * dt - policy_dt) > 1e-9
-        or n_log < 1
-        or abs(n_log * dt - log_dt) > 1e-9
-    ):
-        raise ValueError(
-            f"policy_dt ({policy_dt}) and log_dt ({log_dt}) must be integer multiples of dt ({dt})"
-        )
+    n_steps, n_pol, n_log = _periods(duration, dt, policy_dt, log_dt)
     if dynamics not in ("mujoco", "pinocchio"):
         raise ValueError(f"dynamics must be 'mujoco' or 'pinocchio', got {dynamics!r}")
     if scene is None:
@@ -400,149 +490,24 @@ controller.ImpedanceController.tick` is called every step.
         raise ValueError(f"scene timestep {scene.dt} differs from dt {dt}")
     elif scene.task != task:
         raise ValueError("scene was built for a different task; pass make_scene(task) or None")
-    if isinstance(controller, ImpedanceController):
-        ctrl = controller
-    elif controller == "fixed":
-        raise ValueError(
-            "controller='fixed' needs d_gains: pass ImpedanceController(panda, 'fixed', "
-            "d_gains=...)"
-        )
-    else:
-        ctrl = ImpedanceController(scene.panda, damping=controller)
-    if perturbation is None:
-        perts = []
-    elif isinstance(perturbation, (list, tuple)):
-        perts = list(perturbation)
-    else:
-        perts = [perturbation]
+    ctrl = _controller(controller, scene)
+    perts = _perturbations(perturbation)
     for pert in perts:
-        if not (callable(getattr(pert, "apply", None)) and callable(getattr(pert, "reset", None))):
-            raise ValueError(
-                f"perturbation must have apply(scene, t) and reset(), got {type(pert).__name__}"
-            )
         pert.reset()
     scene.reset(q0)
+    ctrl.reset()
     if ctrl.damping == "fixed":
         _warn_if_fixed_damping_unstable(scene, ctrl, dt)
-
-    m, d = scene.model, scene.data
-    n_steps = round(duration / dt)
-    n_samples = (n_steps - 1) // n_log + 1
-    buf = {
-        "time": np.zeros(n_samples),
-        "q": np.zeros((n_samples, 7)),
-        "dq": np.zeros((n_samples, 7)),
-        "q_cmd": np.zeros((n_samples, 7)),
-        "dq_cmd": np.zeros((n_samples, 7)),
-        "k": np.zeros((n_samples, 7)),
-        "tau": np.zeros((n_samples, 7)),
-        "ee_pos": np.zeros((n_samples, 3)),
-        "ee_quat": np.zeros((n_samples, 4)),
-        "contact_force": np.zeros((n_samples, 3)),
-        "force_norm": np.zeros(n_samples),
-        "touch_force": np.zeros(n_samples),
-        "object_pos": np.zeros((n_samples, 3)),
-        "object_quat": np.zeros((n_samples, 4)),
-        "perturbation_force": np.zeros((n_samples, 3)),
-    }
-    Mfull = np.zeros((m.nv, m.nv))
-    dq_limit = 10.0 * scene.panda.dq_max
-    panda = scene.panda
-    armature = np.diag(scene.armature)
-    is_button = scene.is_button
-    diverged = False
-    n_done = 0
-    q_cmd = dq_cmd = k = None
-    bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-    warn0 = int(d.warning[bad_qacc].number)
-    steps = range(n_steps)
-    if progress:
-        from tqdm import tqdm
-
-        steps = tqdm(steps, desc="rollout", unit="step", mininterval=0.5)
-    # Hot loop (~25 us per step): functions bound to locals.
-    step1, step2, full_m = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_fullM
-    tick = ctrl.tick
-    coriolis = ctrl.compensate_coriolis
-    use_mj = dynamics == "mujoco"
-    warning = d.warning[bad_qacc]
-    qpos7, qvel7, bias7, applied7 = d.qpos[:7], d.qvel[:7], d.qfrc_bias[:7], d.qfrc_applied[:7]
-    M = Mfull[:7, :7]
-    for i in steps:
-        t = i * dt
-        q = qpos7
-        dq = qvel7
-        if i % n_pol == 0:
-            q_cmd, dq_cmd, k = _check_policy_output(policy(q.copy(), dq.copy(), t), t)
-            dq_step = dq_cmd * dt
-        else:
-            q_cmd += dq_step  # first-order hold (q_cmd is the rollout's own copy)
-        # Position/velocity stages at the current state: M(q) and bias forces for the controller.
-        step1(m, d)
-        if use_mj:
-            full_m(m, d, Mfull)
-            h = bias7 if coriolis else panda.gravity(q)
-        else:
-            M = panda.mass_matrix(q) + armature
-            h = panda.nonlinear_effects(q, dq) if coriolis else panda.gravity(q)
-        try:
-            tau = tick(q, dq, q_cmd, dq_cmd, k, M, h)
-        except ValueError as err:
-            raise ValueError(f"controller failed at t={t:.3f} s: {err}") from err
-        log_now = i % n_log == 0
-        if log_now:
-            j = i // n_log
-            buf["time"][j] = t
-            buf["q"][j] = q
-            buf["dq"][j] = dq
-            buf["q_cmd"][j] = q_cmd
-            buf["dq_cmd"][j] = dq_cmd
-            buf["k"][j] = k
-            buf["tau"][j] = tau
-            pos, quat = scene.ee_pose()
-            buf["ee_pos"][j] = pos
-            buf["ee_quat"][j] = quat
-            buf["object_pos"][j] = scene.object_pos()
-            buf["object_quat"][j] = scene.object_quat()
-        applied7[:] = tau
-        if perts:
-            f_pert = perts[0].apply(scene, t)
-            for pert in perts[1:]:
-                f_pert = f_pert + pert.apply(scene, t)
-            if log_now:
-                buf["perturbation_force"][j] = f_pert
-        step2(m, d)
-        if log_now:
-            # Contact forces exist once the constraint solver of this step has run (mj_step2):
-            # they are the forces acting during the step that starts at the logged time.
-            f = scene.contact_force()
-            buf["contact_force"][j] = f
-            buf["force_norm"][j] = np.linalg.norm(f)
-            buf["touch_force"][j] = scene.touch_force()
-            n_done = j + 1
-        if is_button:
-            scene._update_events()
-        # Divergence checks: MuJoCo's bad-acceleration warning every step (it would silently
-        # reset the state); speeds and finiteness once per log sample (cheap enough at 100 Hz).
-        if warning.number > warn0 or (
-            log_now and not (np.all(np.isfinite(d.qvel)) and np.all(np.abs(qvel7) <= dq_limit))
-        ):
-            diverged = True
-            break
-
+    log = _LogBuffer((n_steps - 1) // n_log + 1)
+    diverged = _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics,
+                         progress)  # fmt: skip
     if diverged:
         warnings.warn(
-            f"rollout diverged at t={d.time:.3f} s (controller {ctrl.damping!r}); log truncated",
+            f"rollout diverged at t={scene.data.time:.3f} s (controller {ctrl.damping!r}); "
+            "log truncated",
             RuntimeWarning,
             stacklevel=2,
         )
-        n_done = min(n_done, n_samples)
-        # The last logged sample may already be corrupt; keep only finite rows.
-        ok = np.all(np.isfinite(buf["q"][:n_done]), axis=1) & np.all(
-            np.isfinite(buf["tau"][:n_done]), axis=1
-        )
-        n_done = int(np.argmin(ok)) if not ok.all() else n_done
-    arrays = {name: v[:n_done].copy() for name, v in buf.items()}
     events = scene.events()
     events["diverged"] = diverged
     success = bool(events.get("success", False)) and not diverged
@@ -560,4 +525,92 @@ controller.ImpedanceController.tick` is called every step.
         "armature": scene.armature.tolist(),
         "perturbation": [repr(p) for p in perts],
     }
-    return RolloutLog(**arrays, events=events, success=success, meta=meta)
+    return RolloutLog(**log.finish(diverged), events=events, success=success, meta=meta)
+
+
+def _runaway(qvel: list[float], dq_limit: list[float]) -> bool:
+    """Whether a joint speed exceeds its limit or any velocity is non-finite (NaN fails every
+    comparison). Plain floats: at seven values this is faster than numpy's reductions."""
+    n = len(dq_limit)
+    return not (
+        all(-lim <= v <= lim for v, lim in zip(qvel[:n], dq_limit, strict=True))
+        and math.isfinite(sum(qvel[n:]))
+    )
+
+
+def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, progress) -> bool:
+    """The 1 kHz loop (~10 us per step, so everything it touches is bound to locals).
+
+    Every ``n_pol`` steps: the policy with the measured state, and the controller's
+    :meth:`~hsmmgmr.robots.controller.ImpedanceController.update` of its damping design with
+    M(q). Every step: the first-order hold of the command, ``mj_step1`` (bias forces at the
+    current state), the controller's ``apply`` (eq. 22, written into ``qfrc_applied``), the
+    perturbations, ``mj_step2``, the task events and the divergence checks. Returns whether the
+    run diverged (non-finite state, MuJoCo's bad-acceleration warning, or joint speeds above
+    10x the URDF limits).
+    """
+    m, d = scene.model, scene.data
+    dt = scene.dt
+    panda = scene.panda
+    Mfull = np.zeros((m.nv, m.nv))
+    armature = np.diag(scene.armature)
+    dq_limit = (10.0 * panda.dq_max).tolist()
+    bad_qacc = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
+    warn0 = int(bad_qacc.number)
+    step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+    update, apply = ctrl.update, ctrl.apply
+    coriolis = ctrl.compensate_coriolis
+    use_mj = dynamics == "mujoco"
+    update_events = scene.update_events if scene.is_button else None
+    qvel = d.qvel
+    q, dq, bias, applied = d.qpos[:7], qvel[:7], d.qfrc_bias[:7], d.qfrc_applied[:7]
+    q_cmd = dq_cmd = k = dq_step = None
+    steps = range(n_steps)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc="rollout", unit="step", mininterval=0.5)
+    for i in steps:
+        t = i * dt
+        policy_now = i % n_pol == 0
+        if policy_now:
+            q_cmd, dq_cmd, k = _check_policy_output(policy(q.copy(), dq.copy(), t), t)
+            dq_step = dq_cmd * dt
+        else:
+            q_cmd += dq_step  # first-order hold (q_cmd is the rollout's own copy)
+        step1(m, d)  # position and velocity stages: M(q) and the bias forces at this state
+        if use_mj:
+            h = bias if coriolis else panda.gravity(q)
+        else:
+            h = panda.nonlinear_effects(q, dq) if coriolis else panda.gravity(q)
+        if policy_now:
+            if use_mj:
+                mujoco.mj_fullM(m, d, Mfull)
+                M = Mfull[:7, :7]
+            else:
+                M = panda.mass_matrix(q) + armature
+            try:
+                update(q, k, M)
+            except ValueError as err:
+                raise ValueError(f"controller failed at t={t:.3f} s: {err}") from err
+        apply(q, dq, q_cmd, dq_cmd, h, out=applied)
+        log_now = i % n_log == 0
+        if log_now:
+            j = i // n_log
+            log.before_step(j, t, q, dq, q_cmd, dq_cmd, k, applied, scene)
+        if perts:
+            f_pert = perts[0].apply(scene, t)
+            for pert in perts[1:]:
+                f_pert = f_pert + pert.apply(scene, t)
+            if log_now:
+                log.arrays["perturbation_force"][j] = f_pert
+        step2(m, d)
+        if log_now:
+            log.after_step(j, scene)
+        if update_events is not None:
+            update_events()
+        # Divergence checks: MuJoCo's bad-acceleration warning every step (it would silently
+        # reset the state); speeds and finiteness once per log sample (cheap enough at 100 Hz).
+        if bad_qacc.number > warn0 or (log_now and _runaway(qvel.tolist(), dq_limit)):
+            return True
+    return False

@@ -459,6 +459,11 @@ class Scene:
             self._obj_qadr = int(j.qposadr[0])
             self.object_body = m.body("box").id
         self._M = np.zeros((m.nv, m.nv))
+        # Views of the MjData arrays (fixed for the data's lifetime): the per-step readers below
+        # avoid re-creating them through the bindings on every access.
+        d = self.data
+        self._qpos, self._site_xpos, self._site_xmat = d.qpos, d.site_xpos, d.site_xmat
+        self._sensordata = d.sensordata
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -504,11 +509,14 @@ class Scene:
         d = self.data
         d.qfrc_applied[:7] = tau
         mujoco.mj_step(self.model, d)
-        self._update_events()
+        self.update_events()
 
-    def _update_events(self) -> None:
+    def update_events(self) -> None:
+        """Update the task events from the current state (call once after every physics step;
+        :meth:`step` and :func:`hsmmgmr.robots.rollout.rollout` do). Button: maximum cap depth
+        and the first time it passes ``trigger_depth``; nothing to track for the box."""
         if self.is_button:
-            depth = float(self.data.qpos[self._obj_qadr])
+            depth = float(self._qpos[self._obj_qadr])
             if depth > self._max_depth:
                 self._max_depth = depth
             if not self._triggered and depth >= self.task.trigger_depth:
@@ -527,9 +535,9 @@ class Scene:
     # ------------------------------------------------------------------ measurements
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """End-effector site pose: position (3,) m and quaternion (4,) (w, x, y, z), world."""
-        pos = self.data.site_xpos[self.ee_site].copy()
+        pos = self._site_xpos[self.ee_site].copy()
         quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self.ee_site])
+        mujoco.mju_mat2Quat(quat, self._site_xmat[self.ee_site])
         return pos, quat
 
     def contact_force(self) -> np.ndarray:
@@ -557,20 +565,20 @@ class Scene:
 
     def touch_force(self) -> float:
         """Touch-sensor reading at the probe: summed normal contact force magnitude, N."""
-        return float(self.data.sensordata[self.touch_adr])
+        return float(self._sensordata[self.touch_adr])
 
     def object_pos(self) -> np.ndarray:
         """Button: centre of the cap top (3,); box: centre of the box (3,); world frame, m."""
         if self.is_button:
-            return self.data.site_xpos[self._obj_site].copy()
-        return self.data.qpos[self._obj_qadr : self._obj_qadr + 3].copy()
+            return self._site_xpos[self._obj_site].copy()
+        return self._qpos[self._obj_qadr : self._obj_qadr + 3].copy()
 
     def object_quat(self) -> np.ndarray:
         """Box orientation quaternion (w, x, y, z); (1, 0, 0, 0) for the (sliding) button cap."""
         if self.is_button:
             return np.array([1.0, 0.0, 0.0, 0.0])
         a = self._obj_qadr
-        return self.data.qpos[a + 3 : a + 7].copy()
+        return self._qpos[a + 3 : a + 7].copy()
 
     def set_object_state(self, pos, quat=None) -> None:
         """Place the object kinematically (for replaying a log): button cap top at ``pos``

@@ -141,24 +141,27 @@ def test_divergence_is_reported_not_hidden():
     assert np.all(np.isfinite(log.q))
 
 
-def _recompute_tau(scene, ctrl, log):
+def _replay_tau(scene, ctrl, log, n_pol):
     # Re-create each logged state (the state at the start of the step: q, dq are logged before
-    # mj_step2) with mj_forward and recompute eq. (22) through the checked public method.
+    # mj_step2) with mj_forward and replay the controller on it: its damping design is updated
+    # at the policy ticks (every n_pol rows) and eq. (22) applied at every row.
     out = np.empty_like(log.tau)
+    ctrl.reset()
     for j in range(len(log)):
         scene.reset(log.q[j], log.dq[j])
-        out[j] = ctrl.torque_from_dynamics(
-            log.q[j], log.dq[j], log.q_cmd[j], log.dq_cmd[j], log.k[j], scene.mass_matrix(),
-            scene.bias(),
-        )  # fmt: skip
+        if j % n_pol == 0:
+            ctrl.update(log.q[j], log.k[j], scene.mass_matrix())
+        out[j] = ctrl.apply(log.q[j], log.dq[j], log.q_cmd[j], log.dq_cmd[j], scene.bias())
     return out
 
 
 @pytest.mark.parametrize("mode", ["eigen", "diagonal", "fixed"])
 def test_logged_torque_is_the_controllers_torque_at_the_logged_state(panda, mode):
-    # The rollout calls ImpedanceController.tick; the logged torque must equal the controller's
-    # validated torque_from_dynamics at every logged row, with contact (button press) and a hand
-    # hold acting (the controller only sees q, dq). Measured difference: 0 (bitwise).
+    # The rollout calls ImpedanceController.update (policy rate) and apply (every step); the
+    # logged torque (every step here) must equal the controller replayed on the logged states,
+    # with contact (button press) and a hand hold acting (the controller only sees q, dq).
+    # Measured difference: 0 (bitwise). At the first row the design is fresh, so the checked
+    # one-shot torque_from_dynamics (designs at the given state) must agree there too.
     from hsmmgmr.robots.controller import LIBFRANKA_D_GAINS, ImpedanceController
     from hsmmgmr.robots.perturbation import HoldPerturbation
     from hsmmgmr.robots.scenes import FR3_ARMATURE
@@ -176,10 +179,20 @@ def test_logged_torque_is_the_controllers_torque_at_the_logged_state(panda, mode
     p0, _ = panda.fk(q0)
     q_low = panda.ik(p0 - [0.0, 0.0, 0.12], q0, R=R)
     pol = trajectory_policy([0.0, 1.2], [q0, q_low], K)
-    log = rollout(task, pol, controller=ctrl, scene=scene, perturbation=HoldPerturbation(0.2, 0.3))
+    log = rollout(
+        task, pol, controller=ctrl, scene=scene, perturbation=HoldPerturbation(0.2, 0.3),
+        log_dt=0.001,
+    )  # fmt: skip
     assert log.force_norm.max() > 1.0 and np.abs(log.perturbation_force).max() > 1.0
-    tau = _recompute_tau(make_scene(task, panda, armature=scene.armature), ctrl, log)
-    np.testing.assert_allclose(log.tau, tau, rtol=1e-9, atol=1e-12)
+    replay = make_scene(task, panda, armature=scene.armature)
+    tau = _replay_tau(replay, ctrl, log, n_pol=10)
+    np.testing.assert_allclose(log.tau, tau, rtol=1e-12, atol=1e-12)
+    replay.reset(log.q[0], log.dq[0])
+    tau0 = ctrl.torque_from_dynamics(
+        log.q[0], log.dq[0], log.q_cmd[0], log.dq_cmd[0], log.k[0], replay.mass_matrix(),
+        replay.bias(),
+    )  # fmt: skip
+    np.testing.assert_allclose(log.tau[0], tau0, rtol=1e-12, atol=1e-12)
 
 
 def test_no_perturbation_logs_zeros_and_changes_nothing(panda):
