@@ -313,10 +313,11 @@ def _load_results(path: str) -> dict:
 
 def _cmd_compare(args) -> int:
     runs = [(p, _load_results(p)) for p in args.results]
-    head = f"{'run':<28} {'task':<7} {'cond':>5} " + " ".join(
+    head = f"{'run':<28} {'task':<7} {'cond':>7} {'trials':>6} " + " ".join(
         f"{h:>15}" for _, h, _ in _COMPARE_COLS
     )
     print(head)
+    legend: dict[str, str] = {}
     for path, data in runs:
         name = Path(path).parent.name or Path(path).name
         for cond, c in data["conditions"].items():
@@ -326,7 +327,15 @@ def _cmd_compare(args) -> int:
             for key, _, spec in _COMPARE_COLS:
                 v = c.get(key)
                 cells.append(f"{'-' if v is None else format(float(v), spec):>15}")
-            print(f"{name[:28]:<28} {str(data.get('task', '?')):<7} {cond:>5} " + " ".join(cells))
+            n = c.get("trials")
+            print(
+                f"{name[:28]:<28} {str(data.get('task', '?')):<7} {cond:>7} "
+                f"{'-' if n is None else int(n):>6} " + " ".join(cells)
+            )
+            if c.get("description"):
+                legend.setdefault(str(cond), str(c["description"]))
+    for cond, text in legend.items():
+        print(f"  {cond}: {text}")
     return 0
 
 

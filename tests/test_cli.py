@@ -1,6 +1,7 @@
 """The ``hsmmgmr`` command line on the CSVs the simulated teacher writes, and on broken CSVs."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -111,8 +112,8 @@ def test_compare_tables(tmp_path, capsys):
     res = {
         "task": "button",
         "conditions": {
-            "3": {"success_rate": 0.9, "scc": 0.5, "rmse_position_m": 0.01},
-            "1": {"success_rate": 0.2, "scc": None},
+            "3": {"success_rate": 0.9, "scc": 0.5, "rmse_position_m": 0.01, "trials": 20},
+            "1": {"success_rate": 0.2, "scc": None, "trials": 7, "description": "replay"},
         },
     }
     p = tmp_path / "run1" / "results.json"
@@ -121,6 +122,9 @@ def test_compare_tables(tmp_path, capsys):
     assert main(["compare", str(p), str(p)]) == 0
     out = capsys.readouterr().out
     assert out.count("run1") == 4 and "0.9000" not in out and "0.90" in out
+    assert "trials" in out.splitlines()[0]
+    assert re.search(r"run1\s+button\s+1\s+7\s+0\.20", out), out  # trials per run shown
+    assert "  1: replay" in out  # the condition's description, once
     (tmp_path / "bad.json").write_text("{not json")
     assert main(["compare", str(tmp_path / "bad.json")]) == 1
     _one_line_error(capsys, "bad.json", "not valid JSON")
