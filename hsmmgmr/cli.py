@@ -35,6 +35,8 @@ import numpy as np
 __all__ = ["main", "build_parser", "plot_skill"]
 
 PROG = "hsmmgmr"
+# The sub-commands import the toolkit (JAX, MuJoCo, Pinocchio: seconds) inside their functions,
+# so that --help, --version and usage errors answer at once.
 
 
 class _UsageError(Exception):

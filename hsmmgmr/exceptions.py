@@ -5,9 +5,10 @@ from __future__ import annotations
 __all__ = ["ConvergenceWarning", "DataWarning", "NotFittedError"]
 
 
-class NotFittedError(ValueError):
-    """An estimator was used before ``fit`` (or ``load``). A ``ValueError`` subclass, so code
-    that caught the old ``ValueError`` keeps working; the message says which method to call."""
+class NotFittedError(ValueError, RuntimeError):
+    """An estimator was used before ``fit`` (or ``load``). A ``ValueError`` (what the models
+    raised before) and a ``RuntimeError`` (what :class:`hsmmgmr.skill.Skill` raised), so code
+    that caught either keeps working; the message says which method to call."""
 
 
 class ConvergenceWarning(UserWarning):

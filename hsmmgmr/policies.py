@@ -42,7 +42,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hsmmgmr.models.gmr import conditional_factors, mixture_regression
+from hsmmgmr.models import GMM, FilterLostError, OnlineRegressorGroup
+from hsmmgmr.models.dmp import DMP
 
 __all__ = [
     "OnlineGMR",
@@ -60,66 +61,6 @@ __all__ = [
 ]
 
 CONDITIONS = ("1", "2a", "2b", "3", "4", "high")
-
-
-class OnlineGMR:
-    """Online HSMM forward variable on input dims + GMR to output dims, one step per tick.
-
-    Uses the model's own fast online regressor when it has one
-    (``model.online_regressor(in_dims, out_dims)``), else ``model.filter(in_dims)`` plus
-    :func:`hsmmgmr.models.gmr.mixture_regression` with precomputed conditioning factors.
-
-    Parameters
-    ----------
-    model : fitted :class:`hsmmgmr.models.HSMM`.
-    in_dims, out_dims : column indices of the model's data.
-    """
-
-    def __init__(self, model, in_dims: Sequence[int], out_dims: Sequence[int]) -> None:
-        self.model = model
-        self.in_dims = list(in_dims)
-        self.out_dims = list(out_dims)
-        self._fast = None
-        self.n_lost_ = 0
-        if hasattr(model, "online_regressor"):
-            self._fast = model.online_regressor(self.in_dims, self.out_dims)
-        else:
-            p = model.params_
-            self._factors = conditional_factors(p.means, p.covs, self.in_dims, self.out_dims)
-        self.reset()
-
-    def reset(self) -> None:
-        """Start a new sequence (forget the filter state)."""
-        if self._fast is not None:
-            self._fast.reset()
-        else:
-            self._filter = self.model.filter(self.in_dims)
-        self.h_ = None
-
-    def step(self, x: np.ndarray) -> np.ndarray:
-        """Advance one sample with input ``x`` (Din,); returns ``y*`` (Dout,).
-
-        When the model cannot explain the measured sequence any more (the filter raises: the
-        pose is far from every demonstration), the filter is reset so that the next tick starts
-        a fresh belief from the current pose, ``n_lost_`` is incremented, and this tick returns
-        NaN: the caller (:class:`ImpedancePolicy`) then holds the reference and the last
-        stiffness, and counts it in ``n_invalid_``.
-        """
-        from hsmmgmr.models import FilterLostError
-
-        x = np.asarray(x, dtype=np.float64)
-        try:
-            if self._fast is not None:
-                y = np.asarray(self._fast.step(x), dtype=np.float64)
-                self.h_ = self._fast.h_
-                return y
-            h = np.asarray(self._filter.step(x), dtype=np.float64)
-        except FilterLostError:
-            self.reset()
-            self.n_lost_ += 1
-            return np.full(len(self.out_dims), np.nan)
-        self.h_ = h
-        return mixture_regression(h[None], x[None], self._factors)[0]
 
 
 class OnlineGMRGroup:
@@ -143,8 +84,6 @@ class OnlineGMRGroup:
     """
 
     def __init__(self, regressors) -> None:
-        from hsmmgmr.models import OnlineRegressorGroup
-
         self.regressors = list(regressors)
         self.group = OnlineRegressorGroup(self.regressors)
         self._n_out = [r.factors.mu_y.shape[1] for r in self.regressors]
@@ -156,8 +95,6 @@ class OnlineGMRGroup:
         self.h_ = None
 
     def step(self, x: np.ndarray) -> list:
-        from hsmmgmr.models import FilterLostError
-
         x = np.asarray(x, dtype=np.float64)
         try:
             out = self.group.step(x)
@@ -167,6 +104,29 @@ class OnlineGMRGroup:
             return [np.full(n, np.nan) for n in self._n_out]
         self.h_ = self.group.h_
         return [np.asarray(y, dtype=np.float64) for y in out]
+
+
+class OnlineGMR(OnlineGMRGroup):
+    """Online HSMM forward variable on input dims + GMR to output dims, one step per tick:
+    :class:`OnlineGMRGroup` of the one regressor ``model.online_regressor(in_dims, out_dims)``.
+
+    Parameters
+    ----------
+    model : fitted :class:`hsmmgmr.models.HSMM`.
+    in_dims, out_dims : column indices of the model's data.
+
+    ``step(x)`` returns ``y*`` (Dout,) (NaN when the filter lost the sequence, see
+    :class:`OnlineGMRGroup`).
+    """
+
+    def __init__(self, model, in_dims: Sequence[int], out_dims: Sequence[int]) -> None:
+        self.model = model
+        self.in_dims = list(in_dims)
+        self.out_dims = list(out_dims)
+        super().__init__([model.online_regressor(self.in_dims, self.out_dims)])
+
+    def step(self, x: np.ndarray) -> np.ndarray:  # type: ignore[override]
+        return super().step(x)[0]
 
 
 class ConstantStiffness:
@@ -292,7 +252,7 @@ class ImpedancePolicy:
         joint_margin: float | None = None,
         windup_margin: float | None = 0.05,
     ) -> None:
-        skill._check_fitted()
+        skill.check_fitted()
         self.skill = skill
         self.stiffness = stiffness
         self.k_lo = np.asarray(skill.k_min_ if k_lo is None else k_lo, dtype=np.float64)
@@ -487,8 +447,6 @@ def fit_dmp_stiffness(
     (:func:`time_normalised_stiffness`) and averaged; the DMP's rollout over that axis is the
     time-driven stiffness command. Like every DMP it starts at rest at the first value.
     """
-    from hsmmgmr.models.dmp import DMP
-
     t, _, k_mean = time_normalised_stiffness(times, ks)
     dmp = DMP(n_basis=n_basis).fit(t, k_mean)
     k_roll = np.asarray(dmp.rollout(t=t), dtype=np.float64)
@@ -510,15 +468,10 @@ def fit_gmm_stiffness(
     The demonstrations' times are scaled onto the mean duration first (as for the DMP), so the
     mixture models the same phase at the same time.
     """
-    from hsmmgmr.models import GMM
-
     t, each, _ = time_normalised_stiffness(times, ks)
     X = np.vstack([np.column_stack([t, e]) for e in each])
     J = each.shape[2]
-    try:
-        g = GMM(n_components, seed=seed).fit(X)
-    except TypeError:  # a GMM without a seed argument
-        g = GMM(n_components).fit(X)
+    g = GMM(n_components, seed=seed).fit(X)
     k_t = np.asarray(g.predict(t[:, None], [0], list(range(1, J + 1))), dtype=np.float64)
     return TimeProfileStiffness(t, k_t)
 
@@ -615,7 +568,7 @@ def reproduce_kinematic(
     dict with ``time`` (N,), ``q`` (N, J), ``dq`` (N, J) reference velocity, ``k`` (N, J),
     and ``guards``: how often each bound of the policy acted (:meth:`ImpedancePolicy.guards`).
     """
-    skill._check_fitted()
+    skill.check_fitted()
     q = np.asarray(q0, dtype=np.float64).copy()
     J = skill.n_joints_
     if q.shape != (J,) or not np.all(np.isfinite(q)):

@@ -20,8 +20,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2
 
 from hsmmgmr.demo_stiffness import stiffness_from_emg
+from hsmmgmr.emg.calibration import Calibration
+from hsmmgmr.exceptions import NotFittedError
+from hsmmgmr.models import HSMM, HSMMParams
 from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform
 from hsmmgmr.robots.equilibrium import equilibrium_reference
 
@@ -222,8 +226,6 @@ class Skill:
         q_refs: Sequence[np.ndarray] | None = None,
     ) -> Skill:
         """Train both HSMMs from arrays (see :meth:`prepare` for shapes). Returns self."""
-        from hsmmgmr.models import HSMM
-
         dt, z1, z2 = self.prepare(times, qs, ks, q_refs)
         self.reference_ = "measured" if q_refs is None else "equilibrium"
         J0 = z1[0].shape[1] // 2
@@ -491,20 +493,21 @@ class Skill:
         return np.broadcast_to(np.asarray(vf, dtype=np.float64), (z[0].shape[1],)).copy()
 
     # ------------------------------------------------------------------ helpers
-    def _check_fitted(self) -> None:
+    def check_fitted(self) -> None:
+        """Raise :class:`hsmmgmr.exceptions.NotFittedError` unless fitted or loaded."""
         if not hasattr(self, "motion_model_"):
-            raise RuntimeError("this Skill is not fitted: call fit() or Skill.load() first")
+            raise NotFittedError("this Skill is not fitted: call fit() or Skill.load() first")
 
     @property
     def q_dims(self) -> list[int]:
         """Column indices of ``q`` in ``z1`` and ``z2``."""
-        self._check_fitted()
+        self.check_fitted()
         return list(range(self.n_joints_))
 
     @property
     def out_dims(self) -> list[int]:
         """Column indices of ``dq`` in ``z1`` (and of ``k`` in ``z2``)."""
-        self._check_fitted()
+        self.check_fitted()
         return list(range(self.n_joints_, 2 * self.n_joints_))
 
     def regress_stiffness(self, q: np.ndarray) -> np.ndarray:
@@ -518,7 +521,7 @@ class Skill:
         -------
         k : (T, J) stiffness [Nm/rad] (not clipped).
         """
-        self._check_fitted()
+        self.check_fitted()
         q = np.asarray(q, dtype=np.float64)
         x = np.hstack([q, np.zeros_like(q)])
         return self.stiffness_model_.regress(x, self.q_dims, self.out_dims)
@@ -529,7 +532,7 @@ class Skill:
         Measured in the model's own units: ``min_k sqrt((q0 - mu_k)^T Sigma_k,qq^-1 (q0 - mu_k))``
         over the states' joint-angle marginals. Compare with :meth:`start_distance_limit`.
         """
-        self._check_fitted()
+        self.check_fitted()
         q0 = np.asarray(q0, dtype=np.float64)
         J = self.n_joints_
         if q0.shape != (J,) or not np.all(np.isfinite(q0)):
@@ -545,32 +548,30 @@ class Skill:
         """Distance within which a sample of a state's Gaussian falls with probability ``p``
         (``sqrt(chi2.ppf(p, J))``): a start farther than this from every state was never
         demonstrated."""
-        from scipy.stats import chi2
-
-        self._check_fitted()
+        self.check_fitted()
         return float(np.sqrt(chi2.ppf(p, self.n_joints_)))
 
     def regress_velocity(self, q: np.ndarray) -> np.ndarray:
         """Batch GMR of model 1: (T, J) angles on the ``dt_`` grid -> (T, J) velocities."""
-        self._check_fitted()
+        self.check_fitted()
         q = np.asarray(q, dtype=np.float64)
         x = np.hstack([q, np.zeros_like(q)])
         return self.motion_model_.regress(
-            x, self.q_dims, self.out_dims, contracting=getattr(self, "contracting", False)
+            x, self.q_dims, self.out_dims, contracting=self.contracting
         )
 
     def motion_regressor(self):
         """Model 1's online regressor ``q -> dq*`` as the policies run it (contracting gains
         when ``contracting``)."""
-        self._check_fitted()
+        self.check_fitted()
         return self.motion_model_.online_regressor(
-            self.q_dims, self.out_dims, contracting=getattr(self, "contracting", False)
+            self.q_dims, self.out_dims, contracting=self.contracting
         )
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path) -> Path:
         """Write both models and the metadata to one ``.npz`` file; returns the path."""
-        self._check_fitted()
+        self.check_fitted()
         path = Path(path)
         data = {
             "format": np.asarray(SKILL_FORMAT),
@@ -598,7 +599,7 @@ class Skill:
             "lead_range_per_state": np.asarray(self.lead_range_per_state_),
             "windows": np.asarray(self.windows_),
             "trim_rest": np.asarray(np.nan if self.trim_rest is None else float(self.trim_rest)),
-            "contracting": np.asarray(bool(getattr(self, "contracting", False))),
+            "contracting": np.asarray(bool(self.contracting)),
         }
         for key in ("motion", "stiffness"):
             fl = getattr(self, f"var_floor_{key}_", None)
@@ -624,8 +625,6 @@ class Skill:
     @classmethod
     def load(cls, path: str | Path) -> Skill:
         """Read a skill written by :meth:`save`; ValueError if the file is not one."""
-        from hsmmgmr.models import HSMM, HSMMParams
-
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no such file")
@@ -697,8 +696,6 @@ class Skill:
             sk.duration_ = float(sk.durations_.mean())
             sk.calibration_ = None
             if "calibration_json" in z.files:
-                from hsmmgmr.emg.calibration import Calibration
-
                 try:
                     sk.calibration_ = Calibration.from_dict(json.loads(str(z["calibration_json"])))
                 except (ValueError, KeyError, TypeError) as exc:
