@@ -18,6 +18,7 @@ __all__ = [
     "finite_1d",
     "finite_2d",
     "increasing_time",
+    "int_at_least",
     "matrix",
     "positive",
     "positive_int",
@@ -46,6 +47,26 @@ def positive_int(value: int, name: str, what: str = "") -> int:
     """``value`` as an int >= 1 (bools and non-integral floats refused)."""
     if isinstance(value, bool) or not np.isscalar(value) or int(value) != value or int(value) < 1:
         raise ValueError(f"{name} must be a positive integer{what and ' ' + what}, got {value!r}")
+    return int(value)
+
+
+def int_at_least(value: int, name: str, low: int, what: str = "") -> int:
+    """``value`` as an int >= ``low`` (bools and non-integral values refused).
+
+    ``what`` names the unit or meaning, e.g. ``"(samples)"``: the message reads
+    "``name`` must be an integer >= ``low`` ``what``, got ...".
+    """
+    try:
+        ok = (
+            not isinstance(value, bool)
+            and np.isscalar(value)
+            and int(value) == value
+            and int(value) >= low
+        )
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be an integer >= {low}{what and ' ' + what}, got {value!r}")
     return int(value)
 
 
@@ -106,8 +127,9 @@ def increasing_time(t: ArrayLike, name: str, min_len: int = 2) -> FloatArray:
     if np.any(d <= 0):
         row = int(np.flatnonzero(d <= 0)[0]) + 1
         raise ValueError(
-            f"{name} must be strictly increasing; row {row} ({arr[row]!r} s) is not after "
-            f"row {row - 1} ({arr[row - 1]!r} s): sort the samples and drop duplicates"
+            f"{name} must be strictly increasing; row {row} ({float(arr[row])!r} s) is not "
+            f"after row {row - 1} ({float(arr[row - 1])!r} s): sort the samples and drop "
+            "duplicates"
         )
     return arr
 

@@ -24,30 +24,39 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hsmmgmr.emg.filters import envelope as _envelope
+from hsmmgmr._validate import check_fs, finite_2d
+from hsmmgmr.emg.envelopes import envelope as _envelope
 
-__all__ = ["Calibration"]
+__all__ = ["Calibration", "EnvelopeCalibration"]
 
 FloatArray = NDArray[np.float64]
 
 _FORMAT = "hsmmgmr.emg.Calibration/1"
 
 
-def _finite_2d(x: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 1:
-        arr = arr[:, None]
-    if arr.ndim != 2 or arr.shape[0] == 0:
-        raise ValueError(f"{name} must have shape (T, C) with T > 0, got {np.shape(x)}")
-    if not np.isfinite(arr).all():
-        row, col = (int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise ValueError(f"{name} has a non-finite value at row {row}, column {col}")
-    return arr
+@runtime_checkable
+class EnvelopeCalibration(Protocol):
+    """What the stiffness mapper needs of a calibration: :class:`Calibration` is one.
+
+    Attributes
+    ----------
+    envelope_kind : str or None
+        Envelope kind the levels were measured with (None: not recorded, not checked).
+    fs : float or None
+        Sampling rate (Hz) of the calibration recordings (None: not recorded, not checked).
+    """
+
+    envelope_kind: str | None
+    fs: float | None
+
+    def apply(self, envelope: ArrayLike) -> FloatArray:
+        """Normalise a (T, C) envelope: rest -> 0, MVC -> 1 (same shape)."""
+        ...
 
 
 @dataclass
@@ -143,8 +152,8 @@ class Calibration:
         **meta
             ``envelope_kind``, ``envelope_options``, ``fs`` to store.
         """
-        rest = _finite_2d(rest_envelope, "rest_envelope")
-        mvc = _finite_2d(mvc_envelope, "mvc_envelope")
+        rest = finite_2d(rest_envelope, "rest_envelope", min_rows=1)[0]
+        mvc = finite_2d(mvc_envelope, "mvc_envelope", min_rows=1)[0]
         if rest.shape[1] != mvc.shape[1]:
             raise ValueError(
                 f"rest_envelope has {rest.shape[1]} channels, mvc_envelope {mvc.shape[1]}"
@@ -190,12 +199,12 @@ class Calibration:
             Seconds dropped at the start of each envelope (start-up transient of the filters).
         percentile, channel_names : see :meth:`from_envelopes`.
         """
-        fs = float(fs)
+        fs = check_fs(fs)
         skip = int(round(float(settle_s) * fs))
         mvcs = mvc if isinstance(mvc, list) else [mvc]
 
         def env(x: ArrayLike, name: str) -> FloatArray:
-            raw = _finite_2d(x, name)
+            raw = finite_2d(x, name, min_rows=1)[0]
             if raw.shape[0] <= skip:
                 raise ValueError(
                     f"{name} has {raw.shape[0]} samples, not more than settle_s * fs = {skip}"

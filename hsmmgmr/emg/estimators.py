@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hsmmgmr._validate import finite_2d, int_at_least
+
 __all__ = [
     "TappedDelayEstimator",
     "adjusted_r2",
@@ -35,19 +37,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-def _finite_2d(x: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 1:
-        arr = arr[:, None]
-    if arr.ndim != 2:
-        raise ValueError(f"{name} must be (T,) or (T, C), got shape {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        r, c = (int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"{name} has a non-finite value at row {r}, column {c}")
-    return arr
 
 
 def lagged_matrix(x: ArrayLike, n_lags: int, lag_step: int = 1) -> FloatArray:
@@ -69,10 +58,9 @@ def lagged_matrix(x: ArrayLike, n_lags: int, lag_step: int = 1) -> FloatArray:
         Samples before the start of the signal are taken as 0 (rest), so the first
         ``(n_lags - 1) * lag_step`` rows have an incomplete history.
     """
-    arr = _finite_2d(x, "x")
+    arr = finite_2d(x, "x")[0]
     for name, v in (("n_lags", n_lags), ("lag_step", lag_step)):
-        if isinstance(v, bool) or int(v) != v or v < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        int_at_least(v, name, 1)
     t_len, n_ch = arr.shape
     out = np.zeros((t_len, int(n_lags) * n_ch))
     for k in range(int(n_lags)):
@@ -180,9 +168,7 @@ class TappedDelayEstimator:
 
     def __post_init__(self) -> None:
         for name in ("n_lags", "lag_step"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+            int_at_least(getattr(self, name), name, 1)
         if not np.isfinite(self.alpha) or self.alpha < 0:
             raise ValueError(f"alpha must be >= 0, got {self.alpha!r}")
         if self.fs is not None and (not np.isfinite(self.fs) or self.fs <= 0):
@@ -200,20 +186,20 @@ class TappedDelayEstimator:
         dq: ArrayLike | None,
         ddq: ArrayLike | None,
     ) -> FloatArray:
-        m = _finite_2d(emg, "emg")
+        m = finite_2d(emg, "emg")[0]
         t_len = m.shape[0]
         blocks = []
         if self.include_kinematics:
             if q is None:
                 raise ValueError("include_kinematics=True needs joint angles q (T, n_joints)")
-            qa = _finite_2d(q, "q")
+            qa = finite_2d(q, "q")[0]
             if qa.shape[0] != t_len:
                 raise ValueError(f"q has {qa.shape[0]} rows, emg has {t_len}")
             if (dq is None or ddq is None) and self.fs is None:
                 raise ValueError("pass dq and ddq, or set fs so they can be computed from q")
             dt = 1.0 / self.fs if self.fs is not None else 1.0
-            dqa = np.gradient(qa, dt, axis=0) if dq is None else _finite_2d(dq, "dq")
-            ddqa = np.gradient(dqa, dt, axis=0) if ddq is None else _finite_2d(ddq, "ddq")
+            dqa = np.gradient(qa, dt, axis=0) if dq is None else finite_2d(dq, "dq")[0]
+            ddqa = np.gradient(dqa, dt, axis=0) if ddq is None else finite_2d(ddq, "ddq")[0]
             for name, b in (("dq", dqa), ("ddq", ddqa)):
                 if b.shape != qa.shape:
                     raise ValueError(f"{name} must have the shape of q {qa.shape}, got {b.shape}")
@@ -249,7 +235,7 @@ class TappedDelayEstimator:
         x = self._design(emg, q, dq, ddq)
         ya = np.asarray(target, dtype=np.float64)
         self._y_1d = ya.ndim == 1
-        y = _finite_2d(ya, "target")
+        y = finite_2d(ya, "target")[0]
         if y.shape[0] != x.shape[0]:
             raise ValueError(f"target has {y.shape[0]} rows, emg has {x.shape[0]}")
         x, y = x[self.warmup :], y[self.warmup :]
@@ -271,8 +257,8 @@ class TappedDelayEstimator:
         self.intercept_ = ym - xm @ coef
         self.n_features_ = p
         self.n_samples_ = n
-        self._n_emg = _finite_2d(emg, "emg").shape[1]
-        self._n_q = 0 if q is None else _finite_2d(q, "q").shape[1]
+        self._n_emg = finite_2d(emg, "emg")[0].shape[1]
+        self._n_q = 0 if q is None else finite_2d(q, "q")[0].shape[1]
         y_hat = x @ coef + self.intercept_
         self.r2_ = np.atleast_1d(r2_score(y, y_hat))
         self.adjusted_r2_ = np.atleast_1d(adjusted_r2(y, y_hat, p))
@@ -292,13 +278,13 @@ class TappedDelayEstimator:
         """
         if not hasattr(self, "coef_"):
             raise ValueError("the estimator is not fitted: call fit() first")
-        m = _finite_2d(emg, "emg")
+        m = finite_2d(emg, "emg")[0]
         if m.shape[1] != self._n_emg:
             raise ValueError(f"emg has {m.shape[1]} channels, the fit used {self._n_emg}")
         if self.include_kinematics:
             if q is None:
                 raise ValueError("include_kinematics=True needs joint angles q (T, n_joints)")
-            if _finite_2d(q, "q").shape[1] != self._n_q:
+            if finite_2d(q, "q")[0].shape[1] != self._n_q:
                 raise ValueError(f"q must have {self._n_q} joints as in the fit")
         y = self._design(m, q, dq, ddq) @ self.coef_ + self.intercept_
         return y[:, 0] if self._y_1d else y

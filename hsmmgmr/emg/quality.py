@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hsmmgmr._validate import check_fs, finite_2d, positive_int
+
 __all__ = ["FULL_SCALES", "SignalReport", "check_signal", "detect_saturation"]
 
 FloatArray = NDArray[np.float64]
@@ -34,16 +36,6 @@ FULL_SCALES: dict[str, tuple[float, float]] = {
     "myo_int8": (-128.0, 127.0),
     "uci": (-4000.0, 4000.0),
 }
-
-
-def _as_2d(x: ArrayLike, name: str = "x") -> tuple[FloatArray, bool]:
-    arr = np.asarray(x, dtype=np.float64)
-    was_1d = arr.ndim == 1
-    if was_1d:
-        arr = arr[:, None]
-    if arr.ndim != 2:
-        raise ValueError(f"{name} must have shape (T, C) or (T,), got {arr.shape}")
-    return arr, was_1d
 
 
 def _resolve_full_scale(
@@ -109,11 +101,9 @@ def detect_saturation(
     -------
     mask : ndarray of bool, same shape as ``x``
     """
-    arr, was_1d = _as_2d(x)
-    if isinstance(min_run, bool) or int(min_run) != min_run or min_run < 1:
-        raise ValueError(f"min_run must be a positive integer, got {min_run!r}")
-    if isinstance(min_count, bool) or int(min_count) != min_count or min_count < 1:
-        raise ValueError(f"min_count must be a positive integer, got {min_count!r}")
+    arr, was_1d = finite_2d(x, "x", check_finite=False)
+    positive_int(min_run, "min_run")
+    positive_int(min_count, "min_count")
     finite = np.isfinite(arr)
     rails = _resolve_full_scale(full_scale)
     if rails is not None:
@@ -252,10 +242,8 @@ def check_signal(
     max_clipped_fraction : float, default 0.01
         Clipping fraction above which a channel is reported as CLIPPED.
     """
-    arr, _ = _as_2d(x)
-    fs = float(fs)
-    if not (np.isfinite(fs) and fs > 0):
-        raise ValueError(f"fs must be finite and > 0 Hz, got {fs!r}")
+    arr, _ = finite_2d(x, "x", check_finite=False)
+    fs = check_fs(fs)
     t_len, n_ch = arr.shape
     names = list(channel_names) if channel_names else [f"ch{i}" for i in range(n_ch)]
     if len(names) != n_ch:

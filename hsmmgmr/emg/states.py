@@ -26,6 +26,8 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
+from hsmmgmr._validate import check_fs, finite_1d, int_at_least
+
 __all__ = [
     "DECREASING",
     "FSM_DECREASING",
@@ -59,23 +61,6 @@ FSM_DECREASING = 3
 FSM_STATE_NAMES = ("low", "increasing", "high", "decreasing")
 
 
-def _finite_1d(x: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be 1-D (T,), got shape {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        raise ValueError(f"{name} has a non-finite value at row {int(np.flatnonzero(bad)[0])}")
-    return arr
-
-
-def _check_fs(fs: float) -> float:
-    f = float(fs)
-    if not np.isfinite(f) or f <= 0:
-        raise ValueError(f"fs must be a positive sampling rate in Hz, got {fs!r}")
-    return f
-
-
 def minmax_normalise(a: ArrayLike, lo: float | None = None, hi: float | None = None) -> FloatArray:
     """Min-max normalised amplitude ``n = (a - lo) / (hi - lo)`` (seed 000, section III-B.2).
 
@@ -93,7 +78,7 @@ def minmax_normalise(a: ArrayLike, lo: float | None = None, hi: float | None = N
     n : ndarray, shape (T,)
         Dimensionless; within [0, 1] with the default levels.
     """
-    arr = _finite_1d(a, "a")
+    arr = finite_1d(a, "a")
     lo_ = float(arr.min()) if lo is None else float(lo)
     hi_ = float(arr.max()) if hi is None else float(hi)
     if not (np.isfinite(lo_) and np.isfinite(hi_)) or hi_ <= lo_:
@@ -118,7 +103,7 @@ def static_state(n: ArrayLike, delta_act: float) -> NDArray[np.bool_]:
     -------
     activated : ndarray of bool, shape (T,)
     """
-    arr = _finite_1d(n, "n")
+    arr = finite_1d(n, "n")
     if not np.isfinite(delta_act):
         raise ValueError(f"delta_act must be finite, got {delta_act!r}")
     return arr > float(delta_act)
@@ -154,11 +139,9 @@ def window_slope(n: ArrayLike, d: int, fs: float, causal: bool = False) -> Float
         Slope, units of ``n`` per second. Where the window runs past either end of the signal
         it is truncated to the available samples (at least 2; a single sample gives 0).
     """
-    y = _finite_1d(n, "n")
-    fs = _check_fs(fs)
-    if isinstance(d, bool) or int(d) != d or d < 1:
-        raise ValueError(f"d must be an integer >= 1, got {d!r}")
-    d = int(d)
+    y = finite_1d(n, "n")
+    fs = check_fs(fs)
+    d = int_at_least(d, "d", 1)
     dt = 1.0 / fs
     t_len = y.shape[0]
     w = 2 * d + 1
@@ -197,7 +180,7 @@ def temporal_state(s: ArrayLike, delta_inc: float, delta_dec: float) -> NDArray[
     state : ndarray of int8, shape (T,)
         :data:`INCREASING`, :data:`STABLE` or :data:`DECREASING`.
     """
-    arr = _finite_1d(s, "s")
+    arr = finite_1d(s, "s")
     if not (np.isfinite(delta_inc) and np.isfinite(delta_dec)) or delta_dec > delta_inc:
         raise ValueError(
             f"need finite delta_dec <= delta_inc, got delta_dec={delta_dec!r}, "
@@ -278,9 +261,8 @@ class CausalStateEstimator:
     _buf: deque = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.fs = _check_fs(self.fs)
-        if isinstance(self.d, bool) or int(self.d) != self.d or self.d < 1:
-            raise ValueError(f"d must be an integer >= 1, got {self.d!r}")
+        self.fs = check_fs(self.fs)
+        int_at_least(self.d, "d", 1)
         if not (np.isfinite(self.lo) and np.isfinite(self.hi)) or self.hi <= self.lo:
             raise ValueError(f"need finite hi > lo, got lo={self.lo!r}, hi={self.hi!r}")
         temporal_state(np.zeros(1), self.delta_inc, self.delta_dec)  # validates thresholds
@@ -363,15 +345,12 @@ class TeleImpedanceFSM:
     _n_down: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
-        self.fs = _check_fs(self.fs)
+        self.fs = check_fs(self.fs)
         if not (np.isfinite(self.k_low) and np.isfinite(self.k_high)) or self.k_high <= self.k_low:
             raise ValueError(f"need finite k_low < k_high, got {self.k_low!r}, {self.k_high!r}")
         if not np.isfinite(self.ramp_time) or self.ramp_time <= 0:
             raise ValueError(f"ramp_time must be positive (s), got {self.ramp_time!r}")
-        if isinstance(self.n_confirm, bool) or int(self.n_confirm) != self.n_confirm:
-            raise ValueError(f"n_confirm must be an integer >= 1, got {self.n_confirm!r}")
-        if self.n_confirm < 1:
-            raise ValueError(f"n_confirm must be an integer >= 1, got {self.n_confirm!r}")
+        int_at_least(self.n_confirm, "n_confirm", 1)
         self.reset()
 
     def reset(self) -> None:

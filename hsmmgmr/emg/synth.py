@@ -35,6 +35,8 @@ import numpy as np
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
+from hsmmgmr._validate import check_fs
+
 __all__ = ["MYO_INT8_RANGE", "effective_band", "synthesize_emg"]
 
 FloatArray = NDArray[np.float64]
@@ -50,9 +52,7 @@ def effective_band(fs: float, band_hz: tuple[float, float] = (20.0, 150.0)) -> t
     ValueError
         If the band is empty at this rate (``lo >= 0.45 fs``) or malformed.
     """
-    fs = float(fs)
-    if not np.isfinite(fs) or fs <= 0:
-        raise ValueError(f"fs must be finite and > 0 Hz, got {fs!r}")
+    fs = check_fs(fs)
     lo, hi = (float(v) for v in band_hz)
     if not (0 < lo < hi):
         raise ValueError(f"band_hz must be (lo, hi) with 0 < lo < hi, got {band_hz!r}")
