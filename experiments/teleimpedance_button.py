@@ -42,7 +42,6 @@ from experiments.common import mean_interval, wilson_interval
 from hsmmgmr.emg.filters import Envelope, envelope
 from hsmmgmr.emg.myo import MYO_CHANNELS, MYO_FS, label_periods, load_myo_readings
 from hsmmgmr.emg.states import (
-    FSM_HIGH,
     TeleImpedanceFSM,
     activation_states,
     window_slope,
