@@ -39,6 +39,7 @@ import dataclasses
 import math
 import os
 import pickle
+import signal
 import sys
 import time
 import warnings
@@ -374,6 +375,22 @@ def _init_worker(blob: bytes) -> None:
     _WORKER.update(pickle.loads(blob))
 
 
+def _init_pool_worker(blob: bytes) -> None:
+    """:func:`_init_worker` in a pool process, which leaves Ctrl-C to the parent: a terminal
+    sends SIGINT to the whole process group, and a worker interrupted while it waits for work
+    dies with a traceback of its own (one per worker) and breaks the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(blob)
+
+
+class StudyInterrupted(Exception):
+    """Ctrl-C while the rollouts ran; ``done`` holds the finished rollouts, in job order."""
+
+    def __init__(self, done: list):
+        super().__init__(f"interrupted after {len(done)} rollouts")
+        self.done = done
+
+
 def _controller(gain: float | None):
     """None: the eq. 22 critically damped impedance controller; a factor: libfranka's joint
     gains times ``gain`` (damping times sqrt(gain): the same damping ratio)."""
@@ -513,34 +530,66 @@ def _jobs_for_seed(cfg: StudyConfig, seed: int, task0, n_demos: int, q0s: dict) 
 
 
 def _run_jobs(jobs: list[dict], state: dict, n_jobs: int, tag: str, t_start: float) -> list:
-    """Run the rollouts, in ``n_jobs`` spawned worker processes (1: in this process)."""
+    """Run the rollouts, in ``n_jobs`` spawned worker processes (1: in this process).
+
+    Returns the results in job order. On Ctrl-C the pending rollouts are cancelled, the
+    running ones finish (a second Ctrl-C stops waiting for them), the workers are shut down
+    and :class:`StudyInterrupted` carries the finished rollouts.
+    """
     blob = pickle.dumps(state)
     out = []
 
     def report(r, done):
         st = r["stats"]
+        # trial indices as in results.json, the CSV tables and the figures (0-based)
         _log(
-            f"[{tag}] trial {st['trial'] + 1:>2} {r['condition']:>8}: "
+            f"[{tag}] trial {st['trial']:>2} {r['condition']:>8}: "
             f"{'success' if st['success'] else 'FAIL   '} peak F {st['peak_force_n']:6.2f} N "
             f"({done}/{len(jobs)}, {time.perf_counter() - t_start:5.1f} s)"
         )
 
     if n_jobs <= 1:
         _init_worker(blob)
-        for j in jobs:
-            out.append(_run_job(j))
-            report(out[-1], len(out))
+        try:
+            for j in jobs:
+                out.append(_run_job(j))
+                report(out[-1], len(out))
+        except KeyboardInterrupt:
+            raise StudyInterrupted(out) from None
         return out
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("spawn")  # JAX is multithreaded: never fork it
-    with ProcessPoolExecutor(
-        n_jobs, mp_context=ctx, initializer=_init_worker, initargs=(blob,)
-    ) as ex:
-        for r in ex.map(_run_job, jobs, chunksize=4):
-            out.append(r)
-            report(r, len(out))
+    ex = ProcessPoolExecutor(
+        n_jobs, mp_context=ctx, initializer=_init_pool_worker, initargs=(blob,)
+    )
+    futures = []
+    try:
+        futures = [ex.submit(_run_job, j) for j in jobs]
+        for f in futures:
+            out.append(f.result())
+            report(out[-1], len(out))
+    except KeyboardInterrupt:
+        pending = sum(f.cancel() for f in futures)
+        _log(
+            f"[{tag}] interrupted: {pending} pending rollouts cancelled, waiting for the running "
+            "ones (Ctrl-C again to stop waiting)"
+        )
+        try:
+            ex.shutdown(wait=True, cancel_futures=True)
+        except KeyboardInterrupt:
+            ex.shutdown(wait=False, cancel_futures=True)
+        finished = [
+            f.result()
+            for f in futures[len(out) :]
+            if f.done() and not f.cancelled() and f.exception() is None
+        ]
+        raise StudyInterrupted(out + finished) from None
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)  # a failed rollout: stop the others
+        raise
+    ex.shutdown(wait=True)
     return out
 
 
@@ -553,9 +602,9 @@ def _n_jobs(cfg: StudyConfig) -> int:
 def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
     """Demonstrations, stiffness, training and every rollout of one seed."""
     from hsmmgmr.emg.stiffness import PRESETS
+    from hsmmgmr.robots.model import panda_model
     from hsmmgmr.robots.panda import Panda
     from hsmmgmr.robots.teacher import record_demonstrations
-    from hsmmgmr.robots.model import panda_model
     from hsmmgmr.skill import Skill, stiffness_from_emg
 
     timings = {}
@@ -628,7 +677,11 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
     n_jobs = _n_jobs(cfg)
     _log(f"[{tag}] {len(jobs)} rollouts of {duration:g} s in {n_jobs} process(es)")
     tic = time.perf_counter()
-    results = _run_jobs(jobs, state, n_jobs, tag, t_start)
+    try:
+        results = _run_jobs(jobs, state, n_jobs, tag, t_start)
+        interrupted = False
+    except StudyInterrupted as exc:
+        results, interrupted = exc.done, True
     timings["trials_s"] = time.perf_counter() - tic
     per_cond: dict = {}
     examples = {}
@@ -652,6 +705,7 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
         "timings": timings,
         "k_teacher_dev": k_teacher_dev,
         "condition_1_stiffness": np.vstack(ks).mean(axis=0),
+        "interrupted": interrupted,
     }
 
 
@@ -678,8 +732,14 @@ def paired_tests(per_seed: list[dict], pairs, key: str = "success") -> list[dict
             ta, tb = s["per_cond"].get(a), s["per_cond"].get(b)
             if not ta or not tb:
                 continue
-            xa = [bool(t.get(key)) for t in ta]
-            xb = [bool(t.get(key)) for t in tb]
+            # paired by trial index: an interrupted study may lack some trials of a condition
+            ka = {t.get("trial", i): bool(t.get(key)) for i, t in enumerate(ta)}
+            kb = {t.get("trial", i): bool(t.get(key)) for i, t in enumerate(tb)}
+            both = [i for i in ka if i in kb]
+            if not both:
+                continue
+            xa = [ka[i] for i in both]
+            xb = [kb[i] for i in both]
             n01, n10, p = mcnemar_exact(xa, xb)
             rows["per_seed"].append(
                 {
@@ -725,7 +785,31 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    per_seed = [run_seed(cfg, s, out, t_start) for s in cfg.seeds]
+    per_seed = []
+    interrupted = False
+    try:
+        for s in cfg.seeds:
+            per_seed.append(run_seed(cfg, s, out, t_start))
+            if per_seed[-1]["interrupted"]:
+                interrupted = True
+                break
+    except KeyboardInterrupt:
+        # before or between the rollouts (recording, training): keep the seeds finished
+        interrupted = True
+    per_seed = [s for s in per_seed if s["per_cond"]]
+    if interrupted:
+        _log(f"[{cfg.task}] interrupted: writing the finished trials, marked partial")
+    if not per_seed:
+        results = {
+            "task": cfg.task,
+            "partial": True,
+            "settings": {"seeds": list(cfg.seeds), "trials": cfg.trials, "quick": cfg.quick},
+            "conditions": {},
+            "paired_tests": [],
+            "timings": {"total_s": time.perf_counter() - t_start},
+        }
+        report.write_results(out, results)
+        return results
     first = per_seed[0]
     names = []
     for s in per_seed:
@@ -774,6 +858,8 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
     axis, joint = task_axis(cfg.task), paper_joint(cfg.task)
     results = {
         "task": cfg.task,
+        # True when Ctrl-C stopped the study: the conditions hold the trials finished
+        "partial": interrupted,
         "settings": {
             "n_demos": cfg.n_demos,
             "states_motion": cfg.states_motion,
@@ -817,7 +903,7 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
         "paired_tests": tests,
     }
     timings = {f"seed_{s['seed']}": s["timings"] for s in per_seed}
-    if cfg.figures:
+    if cfg.figures and not interrupted:
         tic = time.perf_counter()
         try:
             from experiments import figures
@@ -870,7 +956,7 @@ def main_for(task: str, argv=None) -> int:
         "hold perturbation over seeded randomised trials and several seeds; write "
         "results.json, CSV tables and figures.",
     )
-    ap.add_argument("--out", default=f"results/{task}", help=f"output folder (results/{task})")
+    ap.add_argument("--out", default=DEFAULT_OUT[task], help="output folder (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=None, help="run one seed only")
     ap.add_argument(
         "--seeds",
@@ -903,7 +989,17 @@ def main_for(task: str, argv=None) -> int:
     cfg.sweep = not args.no_sweep
     results = run_study(cfg, args.out)
     print()
-    print(report.format_tables(results))
-    print()
-    print(f"wrote {Path(args.out) / 'results.json'} ({results['timings']['total_s']:.0f} s)")
+    if results["conditions"]:
+        print(report.format_tables(results))
+        print()
+    path = Path(args.out) / "results.json"
+    if results.get("partial"):
+        n = sum(c["trials"] for c in results["conditions"].values())
+        print(f'interrupted: wrote {path} with the {n} finished rollouts ("partial": true)')
+        return 130  # the shell's code for a process ended by SIGINT (128 + 2)
+    print(f"wrote {path} ({results['timings']['total_s']:.0f} s)")
     return 0
+
+
+#: Default output folders of the two studies (the README's commands).
+DEFAULT_OUT = {"button": "results/button_press", "box": "results/box_push"}

@@ -9,17 +9,190 @@
 - ``fig8_position_force.png`` / ``fig10_position_force.png``: measured end-effector position and
   contact force on the task axis (z for the button, y for the box), every condition, trial 0,
   with the demonstrations.
-- ``success_rates.png``: success per condition with the 95 % interval.
+- ``success_rates.png``: success per condition with the 95 % interval and a legend of the
+  condition codes.
+
+Trials are numbered from 0, as in the console, ``results.json`` and the CSV tables. Every
+panel with more than one kind of line has its own legend; condition 4 is drawn dashed over
+condition 3 (the two often coincide), the ``-hold``/``-low`` variants dotted/dash-dotted.
 - ``scene.png``: an offscreen render of the scene (skipped with a note when no GL backend).
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
 
-COLORS = {"1": "C7", "2a": "C0", "2b": "C2", "3": "C3", "4": "C1", "high": "C4"}
+COLORS = {"1": "k", "const": "C5", "2a": "C0", "2b": "C2", "3": "C3", "4": "C1", "high": "C4"}
+#: Line style of a variant suffix (a base condition's lines are solid, condition 4's dashed).
+LINESTYLES = {"": "-", "low": "-.", "hold": ":"}
+#: Bar hatch of a variant (success_rates.png).
+HATCHES = {"": "", "low": "..", "hold": "//"}
+DEMO_COLOR = "0.65"
+
+
+def style(name: str) -> dict:
+    """Matplotlib line keywords of a condition: colour of its base condition (``1x3-low`` ->
+    ``1``), dashed for 4 (it lies on 3 in free motion: both stay visible), dotted for
+    ``-hold``, dash-dotted for ``-low``, thinner for the gain sweep."""
+    base, _, suffix = name.partition("-")
+    sweep = base.startswith("1x")
+    color = COLORS.get("1" if sweep else base, "k")
+    ls = "--" if base == "4" else LINESTYLES.get(suffix, "-")
+    return {
+        "color": color,
+        "ls": ls,
+        "lw": 0.9 if sweep else 1.4,
+        "zorder": 3 if base == "4" else 2,
+    }
+
+
+def _title(fig, text: str) -> None:
+    """A suptitle wrapped to the figure's width (a long title is otherwise cut at the edges
+    of a narrow figure)."""
+    width_in = fig.get_size_inches()[0]
+    fig.suptitle(textwrap.fill(text, width=max(30, int(width_in * 9.5))), fontsize=11)
+
+
+def _demo_lines(ax, xs, ys) -> None:
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        ax.plot(x, y, color=DEMO_COLOR, lw=0.8, label="demonstrations" if i == 0 else None)
+
+
+def joint_angle_figure(task: str, n_joints: int, refs, ex3, fig_no: str = "6"):
+    """Fig. 6: demonstrated angles and condition 3's commanded and measured angles, trial 0;
+    one panel per joint, each with its legend."""
+    plt = _plt()
+    ncols = min(4, n_joints)
+    nrows = -(-n_joints // ncols)
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(max(8.0, 3.0 * ncols), 2.6 * nrows + 0.9),
+        squeeze=False,
+        layout="constrained",
+    )
+    for j, ax in enumerate(axes.ravel()):
+        if j >= n_joints:
+            ax.set_visible(False)
+            continue
+        _demo_lines(ax, refs.time, [q[:, j] for q in refs.q])
+        if ex3 is not None:
+            t = ex3.time - ex3.time[0]
+            ax.plot(t, ex3.q_cmd[:, j], color=COLORS["3"], lw=1.6, label="q_cmd (3)")
+            ax.plot(t, ex3.q[:, j], color=COLORS["3"], lw=0.8, ls="--", label="q (3)")
+        ax.set_title(f"joint {j + 1}", fontsize=10)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("rad")
+        ax.legend(fontsize=6)
+    _title(fig, f"{task}: demonstrated and commanded joint angles, trial 0 (fig. {fig_no})")
+    return fig
+
+
+def stiffness_figure(task: str, refs, examples, joints, fig_no: str = "7"):
+    """Fig. 7 / 9: stiffness of ``joints`` (0-based) against the joint angle and against time:
+    demonstrations (from sEMG) and conditions 2a, 2b, 3 in trial 0."""
+    plt = _plt()
+    fig, axes = plt.subplots(
+        len(joints),
+        2,
+        figsize=(10, 3.4 * len(joints) + 0.8),
+        squeeze=False,
+        layout="constrained",
+    )
+    for row, jj in enumerate(joints):
+        a1, a2 = axes[row]
+        _demo_lines(a1, [q[:, jj] for q in refs.q], [k[:, jj] for k in refs.k])
+        _demo_lines(a2, refs.time, [k[:, jj] for k in refs.k])
+        for c, lab in (("2a", "DMP (2a)"), ("2b", "GMM (2b)"), ("3", "HSMM (3)")):
+            ex = examples.get(c)
+            if ex is None:
+                continue
+            a1.plot(ex.q[:, jj], ex.k[:, jj], label=lab, **style(c))
+            a2.plot(ex.time - ex.time[0], ex.k[:, jj], label=lab, **style(c))
+        a1.set_xlabel(f"q{jj + 1} [rad]")
+        a2.set_xlabel("t [s]")
+        for a in (a1, a2):
+            a.set_ylabel(f"k{jj + 1} [Nm/rad]")
+            a.legend(fontsize=8)
+    _title(
+        fig,
+        f"{task}: demonstrated (from sEMG) and commanded stiffness, trial 0, joint"
+        f"{'s' if len(joints) > 1 else ''} {', '.join(str(j + 1) for j in joints)} (fig. {fig_no})",
+    )
+    return fig
+
+
+def position_force_figure(task: str, refs, examples, axis: int, fig_no: str = "8"):
+    """Fig. 8 / 10: measured end-effector position and contact force on the task axis, every
+    condition of trial 0 and the demonstrations; a legend of the conditions on each panel."""
+    plt = _plt()
+    ax_name = "xyz"[axis]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained")
+    _demo_lines(a1, refs.time, [p[:, axis] for p in refs.ee_pos])
+    _demo_lines(a2, refs.time, [f[:, axis] for f in refs.force])
+    for c, ex in examples.items():
+        t = ex.time - ex.time[0]
+        a1.plot(t, ex.ee_pos[:, axis], label=c, **style(c))
+        a2.plot(t, ex.contact_force[:, axis], label=c, **style(c))
+    a1.set_ylabel(f"end-effector {ax_name} [m]")
+    a2.set_ylabel(f"contact force f{ax_name} [N]")
+    for a in (a1, a2):
+        a.set_xlabel("t [s]")
+        a.legend(fontsize=7, ncol=2, title="condition", title_fontsize=7)
+    _title(fig, f"{task}: measured position and force, trial 0 (fig. {fig_no})")
+    return fig
+
+
+def success_figure(task: str, results):
+    """Success per condition with its 95 % Wilson interval; bars coloured by base condition,
+    hatched for the variants, and a legend that says what each code is."""
+    from matplotlib.patches import Patch
+
+    from experiments.report import legend_entries
+
+    plt = _plt()
+    conds = list(results["conditions"])
+    rates = [results["conditions"][c]["success_rate"] for c in conds]
+    lo = [results["conditions"][c]["success_ci95"][0] for c in conds]
+    hi = [results["conditions"][c]["success_ci95"][1] for c in conds]
+    fig, ax = plt.subplots(figsize=(max(7.0, 0.55 * len(conds) + 5.5), 3.8), layout="constrained")
+    x = np.arange(len(conds))
+    for xi, c, r in zip(x, conds, rates, strict=True):
+        st = style(c)
+        ax.bar(
+            xi,
+            r,
+            color=st["color"],
+            hatch=HATCHES.get(c.partition("-")[2], ""),
+            edgecolor="k",
+            lw=0.5,
+        )
+    ax.errorbar(
+        x,
+        rates,
+        yerr=[np.subtract(rates, lo), np.subtract(hi, rates)],
+        fmt="none",
+        ecolor="k",
+        capsize=4,
+    )
+    ax.set_xticks(x, conds, rotation=45, ha="right")
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate")
+    handles = []
+    for code, text in legend_entries(conds, task):
+        if code.startswith("-"):
+            h = Patch(facecolor="w", edgecolor="k", hatch=HATCHES[code[1:]])
+        else:
+            h = Patch(facecolor=style("1" if code == "1xN" else code)["color"], edgecolor="k")
+        handles.append((h, f"{code}: {text}"))
+    ax.legend(*zip(*handles, strict=True), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
+    n = sorted({results["conditions"][c]["trials"] for c in conds})
+    trials = str(n[0]) if len(n) == 1 else f"{n[0]}-{n[-1]}"
+    _title(fig, f"{task}: success over {trials} randomised trials per condition (95 % Wilson)")
+    return fig
 
 
 def _plt():
@@ -40,107 +213,23 @@ def make_figures(out, cfg, skill, demos, ks, refs, examples, policies, results) 
     paths = []
     axis = task_axis(cfg.task)
     joint = paper_joint(cfg.task)
-    ax_name = "xyz"[axis]
     n6, n7, n8 = ("6", "7", "8") if cfg.task == "button" else ("6", "9", "10")
 
-    # Fig. 6: demonstrated and commanded angles.
-    J = skill.n_joints_
-    fig, axes = plt.subplots(2, 4, figsize=(12, 5), squeeze=False)
     ex3 = examples.get("3")
-    for j, ax in enumerate(axes.ravel()):
-        if j >= J:
-            ax.set_visible(False)
-            continue
-        for t, q in zip(refs.time, refs.q, strict=True):
-            ax.plot(t, q[:, j], color="0.65", lw=0.8)
-        if ex3 is not None:
-            ax.plot(ex3.time - ex3.time[0], ex3.q_cmd[:, j], color="C3", lw=1.6, label="q_cmd (3)")
-            ax.plot(ex3.time - ex3.time[0], ex3.q[:, j], color="C3", lw=0.8, ls="--", label="q (3)")
-        ax.set_title(f"joint {j + 1}")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("rad")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"{cfg.task}: demonstrated (grey) and commanded joint angles (fig. {n6})")
-    fig.tight_layout()
-    paths.append(out / f"fig{n6}_joint_angles.png")
-    fig.savefig(paths[-1], dpi=80)
-    plt.close(fig)
 
-    # Fig. 7 / 9: stiffness vs angle and vs time, for the joint standing for the paper's and
-    # for the joint whose demonstrated stiffness varies most (if different).
+    def save(fig, name):
+        paths.append(out / name)
+        fig.savefig(paths[-1], dpi=80)
+        plt.close(fig)
+
+    save(joint_angle_figure(cfg.task, skill.n_joints_, refs, ex3, n6), f"fig{n6}_joint_angles.png")
+    # the joint standing for the paper's, and the joint whose demonstrated stiffness varies
+    # most (if different)
     ranges = np.max([np.ptp(k, axis=0) for k in refs.k], axis=0)
     joints = [joint] + ([int(np.argmax(ranges))] if int(np.argmax(ranges)) != joint else [])
-    fig, axes = plt.subplots(len(joints), 2, figsize=(10, 3.6 * len(joints)), squeeze=False)
-    for row, jj in enumerate(joints):
-        a1, a2 = axes[row]
-        for t, q, k in zip(refs.time, refs.q, refs.k, strict=True):
-            a1.plot(q[:, jj], k[:, jj], color="0.65", lw=0.8)
-            a2.plot(t, k[:, jj], color="0.65", lw=0.8)
-        for c, lab in (("2a", "DMP (2a)"), ("2b", "GMM (2b)"), ("3", "HSMM (3)")):
-            ex = examples.get(c)
-            if ex is None:
-                continue
-            a1.plot(ex.q[:, jj], ex.k[:, jj], color=COLORS[c], lw=1.5, label=lab)
-            a2.plot(ex.time - ex.time[0], ex.k[:, jj], color=COLORS[c], lw=1.5, label=lab)
-        a1.set_xlabel(f"q{jj + 1} [rad]")
-        a2.set_xlabel("t [s]")
-        for a in (a1, a2):
-            a.set_ylabel(f"k{jj + 1} [Nm/rad]")
-        a1.legend(fontsize=8)
-    fig.suptitle(
-        f"{cfg.task}: demonstrated (grey, from sEMG) and commanded stiffness, trial 0, joints "
-        f"{', '.join(str(j + 1) for j in joints)} (fig. {n7})"
-    )
-    fig.tight_layout()
-    paths.append(out / f"fig{n7}_stiffness.png")
-    fig.savefig(paths[-1], dpi=80)
-    plt.close(fig)
-
-    # Fig. 8 / 10: measured end-effector position and force on the task axis.
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
-    for t, p, f in zip(refs.time, refs.ee_pos, refs.force, strict=True):
-        a1.plot(t, p[:, axis], color="0.65", lw=0.8)
-        a2.plot(t, f[:, axis], color="0.65", lw=0.8)
-    for c, ex in examples.items():
-        t = ex.time - ex.time[0]
-        a1.plot(t, ex.ee_pos[:, axis], color=COLORS.get(c, "k"), lw=1.3, label=f"cond {c}")
-        a2.plot(t, ex.contact_force[:, axis], color=COLORS.get(c, "k"), lw=1.3, label=f"cond {c}")
-    a1.set_ylabel(f"end-effector {ax_name} [m]")
-    a2.set_ylabel(f"contact force f{ax_name} [N]")
-    for a in (a1, a2):
-        a.set_xlabel("t [s]")
-    a2.legend(fontsize=8)
-    fig.suptitle(f"{cfg.task}: measured position and force, trial 0 (fig. {n8}); grey: demos")
-    fig.tight_layout()
-    paths.append(out / f"fig{n8}_position_force.png")
-    fig.savefig(paths[-1], dpi=80)
-    plt.close(fig)
-
-    # Success rates with intervals.
-    conds = list(results["conditions"])
-    rates = [results["conditions"][c]["success_rate"] for c in conds]
-    lo = [results["conditions"][c]["success_ci95"][0] for c in conds]
-    hi = [results["conditions"][c]["success_ci95"][1] for c in conds]
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    x = np.arange(len(conds))
-    ax.bar(x, rates, color=[COLORS.get(c, "k") for c in conds])
-    ax.errorbar(
-        x,
-        rates,
-        yerr=[np.subtract(rates, lo), np.subtract(hi, rates)],
-        fmt="none",
-        ecolor="k",
-        capsize=4,
-    )
-    ax.set_xticks(x, conds)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("success rate")
-    n = results["conditions"][conds[0]]["trials"]
-    ax.set_title(f"{cfg.task}: success over {n} randomised trials (95 % Wilson)")
-    fig.tight_layout()
-    paths.append(out / "success_rates.png")
-    fig.savefig(paths[-1], dpi=80)
-    plt.close(fig)
+    save(stiffness_figure(cfg.task, refs, examples, joints, n7), f"fig{n7}_stiffness.png")
+    save(position_force_figure(cfg.task, refs, examples, axis, n8), f"fig{n8}_position_force.png")
+    save(success_figure(cfg.task, results), "success_rates.png")
 
     q_show = None
     if ex3 is not None and len(ex3.q):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -51,6 +52,111 @@ PAPER = {
         "scc_elbow": {"3": 0.85},
     },
 }
+
+#: Where the printed summary sends a reader when a result contradicts the paper.
+DISAGREEMENT_DOC = (
+    "docs/experiments.md, section 'Reading the results', 'What it does not reproduce'"
+)
+
+#: Short descriptions of the condition codes for the legends under the tables and in the
+#: figures (the full ones are the "description" of each condition in results.json).
+SHORT = {
+    "1": "replay under position control",
+    "const": "constant mean stiffness",
+    "2a": "DMP stiffness in time",
+    "2b": "GMM stiffness in time",
+    "3": "HSMM stiffness from posture (proposed)",
+    "4": "3 on the perturbed scene",
+    "high": "constant K_max",
+}
+#: What condition 4's perturbed scene is, per task.
+PERTURBATION = {"button": "button 5 mm lower", "box": "box 2 cm closer"}
+#: The variants' codes and descriptions, in the order of the legends.
+VARIANTS = {
+    "1xN": "1 at N x the gains",
+    "-low": "button 5 mm lower",
+    "-hold": "end-effector held 0.5-1.5 s",
+}
+#: Significant digits of the floats written to results.json and the CSV tables (a measured
+#: statistic of 20-40 trials has far fewer meaningful digits; integers stay exact).
+SIGNIFICANT_DIGITS = 6
+
+
+def short_description(name: str, task: str = "button") -> str:
+    """A few words on a condition code (``"3"``, ``"1x3-low"``, ``"2a-hold"``, ...)."""
+    base, _, suffix = name.partition("-")
+    if base.startswith("1x"):
+        text = f"1 at {base[2:]}x the gains"
+    elif base == "4":
+        text = f"3, {PERTURBATION.get(task, 'scene perturbed')}"
+    else:
+        text = SHORT.get(base, base)
+    if suffix in ("low", "hold"):
+        text += ", " + VARIANTS["-" + suffix]
+    return text
+
+
+def legend_entries(names: Sequence[str], task: str = "button") -> list[tuple[str, str]]:
+    """``(code, description)`` for the codes in ``names``: every base condition once, then one
+    entry per kind of variant (gain sweep ``1xN``, ``-low``, ``-hold``) instead of one per
+    variant."""
+    out: list[tuple[str, str]] = []
+    kinds: set[str] = set()
+    for n in names:
+        base, _, suffix = n.partition("-")
+        if base.startswith("1x"):
+            kinds.add("1xN")
+        elif base not in {code for code, _ in out}:
+            out.append((base, short_description(base, task)))
+        if suffix:
+            kinds.add("-" + suffix)
+    return out + [(k, v) for k, v in VARIANTS.items() if k in kinds]
+
+
+def legend_text(names: Sequence[str], task: str = "button", width: int = 110) -> str:
+    """One legend line (wrapped at ``width``) explaining the condition codes in ``names``."""
+    body = "; ".join(f"{code} = {text}" for code, text in legend_entries(names, task))
+    return textwrap.fill(
+        "conditions: " + body, width=width, initial_indent="   ", subsequent_indent="     "
+    )
+
+
+def disagreements(results: Mapping) -> list[str]:
+    """Results that contradict the paper, one sentence each (empty when none does).
+
+    Checked: the paper's success/failure of a condition against a majority of our trials
+    (a rate of exactly 0.5 contradicts either), and table I's ordering (the proposed
+    condition 3 has the highest SCC of 2a, 2b and 3 on the paper's joint).
+    """
+    task = results["task"]
+    paper = PAPER.get(task, {})
+    conds = results["conditions"]
+    out = []
+    for name, ok in paper.get("success", {}).items():
+        c = conds.get(name)
+        if c is None:
+            continue
+        rate = c["success_rate"]
+        if (ok and rate <= 0.5) or (not ok and rate >= 0.5):
+            out.append(
+                f"condition {name} ({short_description(name, task)}): the paper reports "
+                f"{'success' if ok else 'failure'}, here {c['successes']}/{c['trials']} "
+                "trials succeed"
+            )
+    scc = {
+        n: conds[n].get("scc_paper_joint")
+        for n in paper.get("scc", {})
+        if n in conds and conds[n].get("scc_paper_joint") is not None
+    }
+    if "3" in scc and len(scc) > 1:
+        best = max(scc, key=lambda n: scc[n])
+        if best != "3":
+            out.append(
+                f"table I: condition {best}'s SCC on the paper's joint ({scc[best]:.4f}) is "
+                f"above condition 3's ({scc['3']:.4f}); in the paper 3 has the highest"
+            )
+    return out
+
 
 TRIAL_KEYS = (
     "scc",
@@ -141,29 +247,81 @@ def _clean(obj):
     return obj
 
 
+def round_floats(obj, digits: int = SIGNIFICANT_DIGITS):
+    """A copy of a JSON-like object with every float rounded to ``digits`` significant digits
+    (``0.010000000000000009`` -> ``0.01``); ints, bools, strings and None unchanged."""
+    if isinstance(obj, Mapping):
+        return {k: round_floats(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [round_floats(v, digits) for v in obj]
+    if isinstance(obj, float) and math.isfinite(obj):
+        return float(f"{obj:.{digits}g}")
+    return obj
+
+
+def _trial_row(name: str, index: int, trial: Mapping) -> dict:
+    """A table_trials.csv row: the study seed and the trial index as integer columns (a trial's
+    scene is drawn from ``numpy.random.default_rng([seed, 7919, trial])``)."""
+    row = {**trial, "condition": name}
+    seed = trial.get("seed")
+    if isinstance(seed, (list, tuple)):
+        row["seed"] = seed[0]
+    row["trial"] = trial.get("trial", index)
+    return row
+
+
 def write_results(out_dir: str | Path, results: Mapping) -> dict[str, Path]:
-    """Write ``results.json`` and the CSV tables into ``out_dir``; returns the paths."""
+    """Write ``results.json`` and the CSV tables into ``out_dir``; returns the paths.
+
+    Floats are rounded to :data:`SIGNIFICANT_DIGITS` significant digits in both (the
+    statistics themselves are not changed: rounding happens on writing only).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    clean = _clean(results)
+    clean = round_floats(_clean(results))
     paths = {"json": out_dir / "results.json"}
     with open(paths["json"], "w") as fh:
         json.dump(clean, fh, indent=1, allow_nan=False)
     paths["summary_csv"] = out_dir / "table_conditions.csv"
     rows = summary_rows(clean)
     with open(paths["summary_csv"], "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
+        w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS)
         w.writeheader()
         w.writerows(rows)
     paths["trials_csv"] = out_dir / "table_trials.csv"
     with open(paths["trials_csv"], "w", newline="") as fh:
-        keys = ["condition", "trial", "seed", "success", *TRIAL_KEYS]
+        keys = ["condition", "seed", "trial", "success", *TRIAL_KEYS]
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         for name, c in clean["conditions"].items():
             for i, t in enumerate(c["per_trial"]):
-                w.writerow({"condition": name, "trial": i, **t})
+                w.writerow(_trial_row(name, i, t))
     return paths
+
+
+SUMMARY_COLUMNS = [
+    "condition",
+    "trials",
+    "success_rate",
+    "ci95_lo",
+    "ci95_hi",
+    "paper_success",
+    "scc",
+    "scc_paper_joint",
+    "paper_scc",
+    "rmse_position_m",
+    "paper_rmse_position_m",
+    "rmse_stiffness_nm_per_rad",
+    "paper_rmse_stiffness_nm_per_rad",
+    "rmse_force_n",
+    "paper_rmse_force_n",
+    "rmse_position_dtw_m",
+    "rmse_stiffness_dtw_nm_per_rad",
+    "rmse_force_dtw_n",
+    "peak_force_n",
+    "mean_free_motion_stiffness",
+    "mean_contact_stiffness",
+]
 
 
 def summary_rows(results: Mapping) -> list[dict]:
@@ -183,7 +341,9 @@ def summary_rows(results: Mapping) -> list[dict]:
                 "paper_success": "" if ps is None else ("yes" if ps else "no"),
                 "scc": c["scc"],
                 "scc_paper_joint": c.get("scc_paper_joint"),
-                "paper_scc": paper.get("scc", {}).get(name, ""),
+                # table I's values (button) or the text's elbow value (box): both are the
+                # SCC of the paper's joint, the "jN" column
+                "paper_scc": paper.get("scc", paper.get("scc_elbow", {})).get(name, ""),
                 "rmse_position_m": c["rmse_position_m"],
                 "paper_rmse_position_m": paper.get("rmse_position_m", {}).get(name, ""),
                 "rmse_stiffness_nm_per_rad": c["rmse_stiffness_nm_per_rad"],
@@ -211,59 +371,118 @@ def _fmt(x, spec: str = ".3f") -> str:
     return format(float(x), spec)
 
 
+def _has_paper(rows: Sequence[Mapping], key: str) -> bool:
+    return any(r[key] not in ("", None) for r in rows)
+
+
 def format_tables(results: Mapping) -> str:
-    """Plain-text tables (success, table I SCC, table II RMSE) with the paper's values."""
+    """Plain-text tables (success, table I SCC, table II RMSE) with the paper's values.
+
+    A "paper" column is printed only where the paper gives a value for this task; a legend of
+    the condition codes follows each table, and a closing note lists the results that
+    contradict the paper (:func:`disagreements`) with a pointer to :data:`DISAGREEMENT_DOC`.
+    """
     task = results["task"]
+    rows = summary_rows(results)
+    names = [r["condition"] for r in rows]
+    legend = legend_text(names, task)
+    paper_ok = _has_paper(rows, "paper_success")
     lines = [f"== {task}: success over randomised trials (95 % Wilson interval) =="]
-    hdr = (
-        f"{'cond':>8} {'n':>3} {'success':>8} {'95% CI':>15} {'paper':>6} "
-        f"{'peak F [N]':>10} {'free k':>7} {'contact k':>9}"
+    lines.append(
+        f"{'cond':>8} {'n':>3} {'success':>8} {'95% CI':>15}"
+        + (f" {'paper':>6}" if paper_ok else "")
+        + f" {'peak F [N]':>10} {'free k':>7} {'contact k':>9}"
     )
-    lines.append(hdr)
-    for r in summary_rows(results):
+    for r in rows:
         ci = f"[{_fmt(r['ci95_lo'], '.2f')}, {_fmt(r['ci95_hi'], '.2f')}]"
         lines.append(
             f"{r['condition']:>8} {r['trials']:>3} {_fmt(r['success_rate'], '.2f'):>8} {ci:>15}"
-            f" {r['paper_success'] or '-':>6} {_fmt(r['peak_force_n'], '.1f'):>10}"
+            + (f" {r['paper_success'] or '-':>6}" if paper_ok else "")
+            + f" {_fmt(r['peak_force_n'], '.1f'):>10}"
             f" {_fmt(r['mean_free_motion_stiffness'], '.1f'):>7}"
             f" {_fmt(r['mean_contact_stiffness'], '.1f'):>9}"
         )
+    lines += [legend, "   (free k / contact k: mean stiffness [Nm/rad] in free motion / contact)"]
     lines.append("")
     j = results.get("settings", {}).get("stiffness_joint", "?")
+    paper_scc = _has_paper(rows, "paper_scc")
     lines.append("== Table I: Spearman correlation (SCC) between joint angles and stiffness ==")
     lines.append("   (all: mean |rho_j| over the joints that move; jN: |rho| of the paper's joint)")
-    lines.append(f"{'cond':>8} {'all':>8} {'j' + str(j):>8} {'paper':>8}")
+    lines.append(
+        f"{'cond':>8} {'all':>8} {'j' + str(j):>8}" + (f" {'paper':>8}" if paper_scc else "")
+    )
     demo = results.get("demonstrations", {})
     if demo.get("scc") is not None:
         lines.append(
             f"{'demos':>8} {_fmt(demo['scc'], '.4f'):>8} "
-            f"{_fmt(demo.get('scc_paper_joint'), '.4f'):>8} {'-':>8}"
+            f"{_fmt(demo.get('scc_paper_joint'), '.4f'):>8}" + (f" {'-':>8}" if paper_scc else "")
         )
-    for r in summary_rows(results):
+    for r in rows:
         lines.append(
             f"{r['condition']:>8} {_fmt(r['scc'], '.4f'):>8} {_fmt(r['scc_paper_joint'], '.4f'):>8}"
-            f" {_fmt(r['paper_scc'], '.4f'):>8}"
+            + (f" {_fmt(r['paper_scc'], '.4f'):>8}" if paper_scc else "")
         )
-    lines.append("")
+    lines += [legend, "   ('-': constant stiffness, no rank correlation)", ""]
     ax = results.get("settings", {}).get("task_axis", "?")
+    paper_rmse = any(
+        _has_paper(rows, k)
+        for k in ("paper_rmse_position_m", "paper_rmse_stiffness_nm_per_rad", "paper_rmse_force_n")
+    )
     lines.append(
-        f"== Table II: RMSE against the demonstrations (ours | paper); position and force on "
-        f"{ax}, stiffness of joint {j} =="
+        f"== Table II: RMSE against the demonstrations{' (ours | paper)' if paper_rmse else ''}; "
+        f"position and force on {ax}, stiffness of joint {j} =="
     )
     lines.append("   absolute time | after DTW alignment on the joint angles")
-    lines.append(f"{'cond':>8} {'position [m]':>19} {'stiffness [Nm/rad]':>19} {'force [N]':>17}")
-    for r in summary_rows(results):
+    if paper_rmse:
         lines.append(
-            f"{r['condition']:>8} {_fmt(r['rmse_position_m'], '.4f'):>9} | "
-            f"{_fmt(r['paper_rmse_position_m'], '.4f'):>7} "
-            f"{_fmt(r['rmse_stiffness_nm_per_rad'], '.3f'):>9} | "
-            f"{_fmt(r['paper_rmse_stiffness_nm_per_rad'], '.3f'):>7} "
-            f"{_fmt(r['rmse_force_n'], '.3f'):>7} | {_fmt(r['paper_rmse_force_n'], '.3f'):>7}"
+            f"{'cond':>8} {'position [m]':>19} {'stiffness [Nm/rad]':>19} {'force [N]':>17}"
         )
+    else:
         lines.append(
-            f"{'dtw':>8} {_fmt(r['rmse_position_dtw_m'], '.4f'):>9}           "
-            f"{_fmt(r['rmse_stiffness_dtw_nm_per_rad'], '.3f'):>9}           "
-            f"{_fmt(r['rmse_force_dtw_n'], '.3f'):>7}"
+            f"{'cond':>8} {'position [m]':>13} {'stiffness [Nm/rad]':>19} {'force [N]':>10}"
+        )
+    for r in rows:
+        if paper_rmse:
+            lines.append(
+                f"{r['condition']:>8} {_fmt(r['rmse_position_m'], '.4f'):>9} | "
+                f"{_fmt(r['paper_rmse_position_m'], '.4f'):>7} "
+                f"{_fmt(r['rmse_stiffness_nm_per_rad'], '.3f'):>9} | "
+                f"{_fmt(r['paper_rmse_stiffness_nm_per_rad'], '.3f'):>7} "
+                f"{_fmt(r['rmse_force_n'], '.3f'):>7} | {_fmt(r['paper_rmse_force_n'], '.3f'):>7}"
+            )
+            lines.append(
+                f"{'dtw':>8} {_fmt(r['rmse_position_dtw_m'], '.4f'):>9}           "
+                f"{_fmt(r['rmse_stiffness_dtw_nm_per_rad'], '.3f'):>9}           "
+                f"{_fmt(r['rmse_force_dtw_n'], '.3f'):>7}"
+            )
+        else:
+            lines.append(
+                f"{r['condition']:>8} {_fmt(r['rmse_position_m'], '.4f'):>13} "
+                f"{_fmt(r['rmse_stiffness_nm_per_rad'], '.3f'):>19} "
+                f"{_fmt(r['rmse_force_n'], '.3f'):>10}"
+            )
+            lines.append(
+                f"{'dtw':>8} {_fmt(r['rmse_position_dtw_m'], '.4f'):>13} "
+                f"{_fmt(r['rmse_stiffness_dtw_nm_per_rad'], '.3f'):>19} "
+                f"{_fmt(r['rmse_force_dtw_n'], '.3f'):>10}"
+            )
+    lines.append(legend)
+    if not paper_rmse:
+        lines.append("   (the paper gives no table II values for this task)")
+    diff = disagreements(results)
+    if diff:
+        lines.append("")
+        quick = results.get("settings", {}).get("quick")
+        lines.append(
+            f"== Differs from the paper ({len(diff)})"
+            + (" - a --quick smoke run, too small to compare ==" if quick else " ==")
+        )
+        lines += [f" - {d}" for d in diff]
+        lines.append(f"   Why, measured: {DISAGREEMENT_DOC}.")
+    if results.get("partial"):
+        lines.append("")
+        lines.append(
+            "   PARTIAL RESULTS: the study was interrupted; the tables hold the trials done."
         )
     return "\n".join(lines)
 

@@ -1,100 +1,192 @@
-"""End to end: the --quick studies write results.json, CSV tables and figures that make sense."""
+"""End to end: the --quick studies, run as a user runs them (``python -m ...`` in a subprocess).
+
+Each check is one the study could get wrong: the printed tables, results.json and the CSV tables
+must tell the same story; the aggregates must be the statistics of the per-trial values; the
+stiffness a condition commands must be the one the study says it runs; the mechanisms the
+paper's claims rest on (condition 3 places its stiffness by posture, the hold changes the
+timing, position control does not generalise to the lowered button) must show; and
+``--jobs 2`` must give the results of ``--jobs 1``.
+"""
+
+from __future__ import annotations
 
 import csv
 import json
 import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-REQUIRED = (
-    "trials",
-    "success_rate",
-    "success_ci95",
-    "scc",
-    "rmse_position_m",
-    "rmse_stiffness_nm_per_rad",
-    "rmse_force_n",
-    "peak_force_n",
-    "mean_free_motion_stiffness",
-)
+from experiments.common import mcnemar_exact, wilson_interval
+
+ROOT = Path(__file__).resolve().parents[2]
 CONDITIONS = ("1", "const", "2a", "2b", "3", "4", "high", "3-hold")
+# settings and timings that may differ between two runs of the same study
+RUN_ONLY = {"timings", "figures"}
 
 
-def _check_results(out, task):
-    res = json.loads((out / "results.json").read_text())
-    assert res["task"] == task
-    assert set(CONDITIONS) <= set(res["conditions"])
-    for name, c in res["conditions"].items():
-        for key in REQUIRED:
-            assert key in c, (name, key)
-        n = c["trials"]
-        assert n == 2 and len(c["per_trial"]) == n
-        assert 0.0 <= c["success_rate"] <= 1.0
-        assert c["successes"] == sum(t["success"] for t in c["per_trial"])
-        lo, hi = c["success_ci95"]
-        assert 0.0 <= lo <= c["success_rate"] <= hi <= 1.0
-        constant = name in ("const", "high") or name == "1" or name.startswith(("1x", "1-"))
-        if constant:
-            assert c["scc"] is None  # constant stiffness: no rank correlation
-        else:
-            assert c["scc"] is not None and -1.0 <= c["scc"] <= 1.0
-        for key in REQUIRED[3:]:
-            v = c[key]
-            if v is None:
-                assert key in ("scc", "mean_free_motion_stiffness", "mean_contact_stiffness")
-                continue
-            assert math.isfinite(v) and v >= 0.0, (name, key, v)
-        # free-motion stiffness lies in the preset's range; 'high' is the preset's maximum;
-        # condition 1 runs libfranka's position-control gains (600 Nm/rad and more)
-        if c["mean_free_motion_stiffness"] is not None and not (
-            name == "1" or name.startswith(("1x", "1-"))
-        ):
-            assert 0.5 <= c["mean_free_motion_stiffness"] <= 100.0
-    # the stiff reference is stiffer in free motion than the proposed method
-    assert (
-        res["conditions"]["high"]["mean_free_motion_stiffness"]
-        > res["conditions"]["3"]["mean_free_motion_stiffness"]
+def run_study(module: str, out: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, "-m", module, "--quick", "--out", str(out), *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
-    rows = list(csv.DictReader(open(out / "table_conditions.csv")))
-    assert [r["condition"] for r in rows] == list(res["conditions"])
-    assert (out / "table_trials.csv").exists()
-    for f in res["figures"]:
-        assert (out / f).stat().st_size > 1000
-    assert (out / "skill.npz").exists() and (out / "demos" / "calibration_mvc.csv").exists()
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
+@pytest.fixture(scope="module")
+def button_runs(tmp_path_factory):
+    """The button --quick study with two worker processes and with one (same seed)."""
+    base = tmp_path_factory.mktemp("button")
+    runs = {}
+    for jobs in ("2", "1"):
+        out = base / f"jobs{jobs}"
+        extra = () if jobs == "2" else ("--no-figures",)
+        proc = run_study("experiments.button_press", out, "--jobs", jobs, *extra)
+        runs[jobs] = (out, proc.stdout, json.loads((out / "results.json").read_text()))
+    return runs
+
+
+def _success_table(stdout: str) -> dict[str, tuple[int, float, float, float]]:
+    """{condition: (n, rate, lo, hi)} parsed from the printed success table."""
+    block = stdout.split("success over randomised trials")[1].split("conditions:")[0]
+    rows = {}
+    for line in block.splitlines():
+        m = re.match(r"^\s*(\S+)\s+(\d+)\s+([\d.]+)\s+\[([\d.]+), ([\d.]+)\]", line)
+        if m:
+            rows[m.group(1)] = (int(m.group(2)), *(float(m.group(i)) for i in (3, 4, 5)))
+    return rows
+
+
+def check_consistency(out: Path, stdout: str) -> dict:
+    """results.json, table_conditions.csv, table_trials.csv and the printed table agree."""
+    res = json.loads((out / "results.json").read_text())
+    assert res["partial"] is False
+    conds = res["conditions"]
+    assert set(CONDITIONS) <= set(conds)
+    printed = _success_table(stdout)
+    assert list(printed) == list(conds)
+    summary = {r["condition"]: r for r in csv.DictReader(open(out / "table_conditions.csv"))}
+    assert list(summary) == list(conds)
+    trials = list(csv.DictReader(open(out / "table_trials.csv")))
+    for name, c in conds.items():
+        per = c["per_trial"]
+        n, s = len(per), sum(bool(t["success"]) for t in per)
+        assert c["trials"] == n == res["settings"]["trials"] * len(res["settings"]["seeds"])
+        assert c["successes"] == s and c["success_rate"] == pytest.approx(s / n)
+        assert c["success_ci95"] == pytest.approx(list(wilson_interval(s, n)), rel=1e-5)
+        # the printed row is this condition's, to the printed precision
+        pn, rate, lo, hi = printed[name]
+        assert pn == n and abs(rate - s / n) <= 0.005
+        assert abs(lo - c["success_ci95"][0]) <= 0.005 and abs(hi - c["success_ci95"][1]) <= 0.005
+        row = summary[name]
+        assert int(row["trials"]) == n and float(row["success_rate"]) == pytest.approx(s / n)
+        # aggregates are the statistics of the per-trial values
+        for key in ("rmse_position_m", "rmse_force_n", "peak_force_n", "max_excursion_m"):
+            assert c[key] == pytest.approx(np.mean([t[key] for t in per]), rel=1e-5), key
+        assert c["peak_force_max_n"] == pytest.approx(max(t["peak_force_n"] for t in per), rel=1e-5)
+        assert float(row["rmse_position_m"]) == pytest.approx(c["rmse_position_m"], rel=1e-12)
+        # one CSV row per trial, with integer seed and trial columns
+        rows = [r for r in trials if r["condition"] == name]
+        assert [(int(r["seed"]), int(r["trial"])) for r in rows] == [
+            (t["seed"][0], t["trial"]) for t in per
+        ]
+        assert [r["success"] == "True" for r in rows] == [t["success"] for t in per]
+    for t in res["paired_tests"]:
+        a = [x[t["key"]] for x in conds[t["a"]]["per_trial"]]
+        b = [x[t["key"]] for x in conds[t["b"]]["per_trial"]]
+        n01, n10, p = mcnemar_exact(a, b)
+        assert (t["a_only"], t["b_only"]) == (n01, n10) and t["p"] == pytest.approx(p, rel=1e-5)
     return res
 
 
-def test_button_quick(tmp_path, capsys):
-    from experiments.button_press import main
+def check_commanded_stiffness(res: dict) -> None:
+    """Constant-stiffness conditions run the stiffness the settings say (measured in rollouts)."""
+    conds, st = res["conditions"], res["settings"]
+    k_franka = float(np.mean(st["libfranka_k"]))
+    for name, gain in (("1", 1), ("1x3", 3), ("1x10", 10), ("1-low", 1)):
+        if name in conds:
+            assert conds[name]["mean_free_motion_stiffness"] == pytest.approx(gain * k_franka)
+    assert conds["high"]["mean_free_motion_stiffness"] == pytest.approx(
+        float(np.mean(st["high_stiffness"]))
+    )
+    for name in ("1", "const", "high"):
+        assert conds[name]["scc"] is None  # constant stiffness: no rank correlation
+    # the stiff reference is stiffer in free motion than the proposed method
+    assert conds["high"]["mean_free_motion_stiffness"] > conds["3"]["mean_free_motion_stiffness"]
 
-    assert main(["--quick", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "Table I" in out and "0.9609" in out  # the paper's value printed beside ours
-    res = _check_results(tmp_path, "button")
-    assert res["settings"]["quick"] is True
-    # condition 1's gain sweep on the nominal and the lowered button, the hold's placement
-    assert {"1x3", "1x10", "1-low", "1x3-low", "1x10-low"} <= set(res["conditions"])
-    pl = res["conditions"]["3-hold"]["placement"]
-    assert set(pl) >= {"contact_stiff_share", "free_stiff_share"}
-    assert all(t["hold_s"][1] >= 0.5 for t in res["conditions"]["3-hold"]["per_trial"])
+
+def test_button_quick(button_runs):
+    out, stdout, res = button_runs["2"]
+    res = check_consistency(out, stdout)
+    assert res["settings"]["quick"] is True and res["settings"]["jobs"] == 2
+    check_commanded_stiffness(res)
+    conds = res["conditions"]
+    # table I's claim, which the study reproduces: stiffness placed by posture (3) follows
+    # the paper's joint more closely than stiffness placed by time (2a DMP, 2b GMM)
+    scc = {c: conds[c]["scc_paper_joint"] for c in ("2a", "2b", "3")}
+    assert scc["3"] > max(scc["2a"], scc["2b"]), scc
+    # the hold really holds the end-effector: the reproduction's timing departs from the demos
+    assert conds["3-hold"]["rmse_position_m"] > conds["3"]["rmse_position_m"]
+    assert all(0.5 <= t["hold_s"][1] <= 1.5 for t in conds["3-hold"]["per_trial"])
+    # condition 1's sweep: stiffer position control presses the nominal button harder, and the
+    # replayed path never reaches the button 5 mm lower, at any gain
+    peak = {c: conds[c]["peak_force_n"] for c in ("1", "1x3", "1x10", "1-low", "1x3-low")}
+    assert peak["1"] < peak["1x3"] < peak["1x10"], peak
+    assert peak["1-low"] == 0.0 and peak["1x3-low"] == 0.0
+    assert conds["1x10-low"]["successes"] == 0
     # the study's safety nets are off and never reported as acting
     for c in ("2a", "2b", "3", "4"):
-        for t in res["conditions"][c]["per_trial"]:
+        for t in conds[c]["per_trial"]:
             assert t["speed_clipped_steps"] == 0 and t["joint_bounded_calls"] == 0
+    for f in res["figures"]:
+        assert (out / f).stat().st_size > 1000
+    assert (out / "skill.npz").exists() and (out / "demos" / "calibration_mvc.csv").exists()
+    # the paper's table I values are printed in the SCC table next to the matching rows
+    table1 = stdout.split("Table I")[1].split("conditions:")[0]
+    assert re.search(r"^\s+3\s+\S+\s+\S+\s+0\.9609$", table1, re.M)
+    assert re.search(r"^\s+2a\s+\S+\s+\S+\s+0\.9102$", table1, re.M)
+
+
+def _comparable(res: dict) -> dict:
+    out = {k: v for k, v in res.items() if k not in RUN_ONLY}
+    out["settings"] = {k: v for k, v in res["settings"].items() if k != "jobs"}
+    return out
+
+
+def test_jobs_2_gives_the_results_of_jobs_1(button_runs):
+    (out2, _, r2), (out1, _, r1) = button_runs["2"], button_runs["1"]
+    assert (r2["settings"]["jobs"], r1["settings"]["jobs"]) == (2, 1)
+    a, b = _comparable(r2), _comparable(r1)
+    for name in a["conditions"]:
+        assert a["conditions"][name] == b["conditions"][name], name
+    assert a == b
+    assert (out2 / "table_trials.csv").read_text() == (out1 / "table_trials.csv").read_text()
 
 
 @pytest.mark.slow
-def test_box_quick(tmp_path, capsys):
-    from experiments.box_push import main
-
-    assert main(["--quick", "--out", str(tmp_path), "--no-figures"]) == 0
-    assert "0.0156" in capsys.readouterr().out  # paper's table II value
-    res = json.loads((tmp_path / "results.json").read_text())
-    assert res["task"] == "box" and set(CONDITIONS) <= set(res["conditions"])
-    for c in res["conditions"].values():
-        lo, hi = c["success_ci95"]
-        assert 0.0 <= lo <= c["success_rate"] <= hi <= 1.0
-        assert c["rmse_position_m"] >= 0 and math.isfinite(c["rmse_force_n"])
+def test_box_quick(tmp_path):
+    proc = run_study("experiments.box_push", tmp_path, "--no-figures")
+    res = check_consistency(tmp_path, proc.stdout)
+    assert res["task"] == "box"
+    check_commanded_stiffness(res)
+    # table II: the paper's value printed beside condition 3's own RMSE, and only there
+    table2 = proc.stdout.split("Table II")[1]
+    row3 = next(ln for ln in table2.splitlines() if re.match(r"^\s+3\s", ln))
+    ours = float(row3.split()[1])
+    assert ours == pytest.approx(res["conditions"]["3"]["rmse_position_m"], abs=5e-5)
+    assert re.search(r"\|\s+0\.0156 ", row3) and "0.0156" not in table2.replace(row3, "")
+    assert math.isfinite(res["conditions"]["3"]["rmse_force_n"])
 
 
 def test_cli_arguments(capsys):
