@@ -239,6 +239,10 @@ class ImpedanceController:
     ----------
     n_designs : int
         Number of damping designs computed since construction or :meth:`reset`.
+    design_q : ndarray, shape (7,)
+        Configuration of the held design, rad (read-only view).
+    design_k : ndarray, shape (7,) or None
+        Stiffness of the held design, N m/rad; None before the first design.
 
     Notes
     -----
@@ -298,6 +302,16 @@ class ImpedanceController:
         self._mode = DAMPING_MODES.index(damping)
         self._q_design = np.zeros(n)
         self.reset()
+
+    @property
+    def design_q(self) -> np.ndarray:
+        view = self._q_design.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def design_k(self) -> np.ndarray | None:
+        return None if self._k_design is None else np.array(self._k_design)
 
     def reset(self) -> None:
         """Forget the held damping design (the next :meth:`tick` computes a new one)."""

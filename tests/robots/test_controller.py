@@ -6,6 +6,7 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from benchmarks.sim import PerTickDesign, contact_script
 from hsmmgmr.robots.controller import (
     ImpedanceController,
     closed_loop_damping_ratios,
@@ -353,3 +354,76 @@ def test_libfranka_gains_with_rotor_inertia_are_stable_and_track(panda, factor):
     ee_err = max(np.linalg.norm(log.ee_pos[j] - panda.fk(log.q_cmd[j])[0]) for j in range(len(log)))
     assert ee_err < bound_x
     assert np.ptp(log.ee_pos[:, 1]) > 0.099  # it did move the 10 cm
+
+
+# ---------------------------------------------------------------- held damping design
+def test_update_recomputes_the_design_only_when_k_changes_or_q_drifts(panda):
+    from hsmmgmr.robots.controller import REDESIGN_DQ
+
+    ctrl = ImpedanceController(panda)
+    q = np.array(ButtonTask().q_start)
+    k = K_MAX_BUTTON.copy()
+    assert ctrl.update(q, k, panda.mass_matrix(q)) and ctrl.n_designs == 1
+    step = np.full(7, 0.9 * REDESIGN_DQ / np.sqrt(7))
+    assert not ctrl.update(q + step, k.copy(), panda.mass_matrix(q + step))
+    np.testing.assert_array_equal(ctrl.design_q, q)
+    k[3] += 1e-9  # any change of the stiffness is a new design
+    assert ctrl.update(q + step, k, panda.mass_matrix(q + step)) and ctrl.n_designs == 2
+    far = q + step * 1.2 / 0.9 * 2
+    assert ctrl.update(far, k, panda.mass_matrix(far))
+    np.testing.assert_array_equal(ctrl.design_q, far)
+    # The held design is exactly damping_eigen at the design state.
+    dq = np.random.default_rng(5).normal(0, 0.2, 7)
+    tau = ctrl.apply(far, dq, far, np.zeros(7), np.zeros(7))
+    np.testing.assert_allclose(tau, damping_eigen(k, panda.mass_matrix(far)) @ -dq, rtol=1e-12)
+    fresh = ImpedanceController(panda)
+    with pytest.raises(ValueError, match="no damping design"):
+        fresh.apply(q, dq, q, dq, q)
+
+
+def test_held_design_stays_critically_damped_within_the_redesign_threshold(panda):
+    # The rollout holds D(q_design) while ||q - q_design|| <= REDESIGN_DQ. Over random
+    # configurations (every fourth one near the q2 = 0 singularity), random directions of norm
+    # REDESIGN_DQ and stiffness 0.05-2x the button preset, the linearised closed loop with the
+    # held D must keep every damping ratio within 3 % of critical (measured worst: 0.98).
+    from hsmmgmr.robots.controller import REDESIGN_DQ
+
+    rng = np.random.default_rng(6)
+    worst = 1.0
+    for i in range(120):
+        q = rng.uniform(panda.q_lower + 0.2, panda.q_upper - 0.2)
+        if i % 4 == 0:
+            q[1] = rng.uniform(-0.02, 0.02)
+        step = rng.normal(size=7)
+        step *= REDESIGN_DQ / np.linalg.norm(step)
+        k = K_MAX_BUTTON * rng.uniform(0.05, 2.0)
+        D = damping_eigen(k, panda.mass_matrix(q))
+        zeta = closed_loop_damping_ratios(k, panda.mass_matrix(q + step), D)
+        worst = min(worst, zeta.min())
+    assert worst >= 0.97, worst
+
+
+def test_held_design_keeps_the_contact_results_of_the_per_tick_design(panda):
+    # The benchmark's scripted contacts (press the button with 12 N, push the box with 20 N),
+    # logged every 1 ms. Tolerances: four times the spread of the per-tick design itself under
+    # 1e-5 rad perturbations of the start configuration (measured: box displacement 0.25 mm,
+    # contact impulse 0.25 %; the box's impact peak is bimodal there, 42 or 56 N, so it is not
+    # compared). Measured held vs per-tick: trigger time equal, cap depth 4e-8 m, button peak
+    # force 0.08 %, box displacement 0.14 mm, impulse 0.2 %.
+    button, box = ButtonTask(), BoxTask()
+    for task, k in ((button, K_MAX_BUTTON), (box, K_MAX_BOX)):
+        pol = contact_script(panda, task, k, 3.0)
+        held_ctrl = ImpedanceController(panda)
+        held = rollout(task, pol, duration=3.0, controller=held_ctrl, log_dt=0.001)
+        ref = rollout(task, pol, duration=3.0, controller=PerTickDesign(panda), log_dt=0.001)
+        assert held_ctrl.n_designs < 0.1 * len(held)  # it is held: at most once per policy tick
+        impulse = held.force_norm.sum(), ref.force_norm.sum()
+        assert abs(impulse[0] - impulse[1]) < 0.01 * impulse[1]
+        if task is button:
+            assert held.success and ref.success
+            assert abs(held.events["trigger_time"] - ref.events["trigger_time"]) <= 0.002
+            assert abs(held.events["max_depth"] - ref.events["max_depth"]) < 1e-5
+            assert abs(held.force_norm.max() - ref.force_norm.max()) < 0.02 * ref.force_norm.max()
+        else:
+            dy = held.events["box_displacement"][1], ref.events["box_displacement"][1]
+            assert abs(dy[0] - dy[1]) < 1e-3 and dy[1] > 0.05
