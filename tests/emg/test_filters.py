@@ -9,6 +9,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hsmmgmr.emg import Envelope, envelope
+from hsmmgmr.emg.envelope_options import (
+    ActivationOptions,
+    MovmaxSavgolOptions,
+    PaperOptions,
+    RectifyLowpassOptions,
+    make_options,
+)
 from hsmmgmr.emg.filters import (
     KINDS,
     ActivationFilterParams,
@@ -17,6 +24,7 @@ from hsmmgmr.emg.filters import (
     activation_filter,
     activation_filter_coeffs,
     butter_sos,
+    default_activation_params,
     fit_activation_filter,
     fit_normalisation,
     savgol_causal_coeffs,
@@ -197,6 +205,24 @@ def test_savgol_taps_match_scipy_where_scipy_is_accurate() -> None:
         )
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "scipy.signal.savgol_coeffs is inaccurate for long windows (scipy/scipy#20825; scipy "
+        "1.17.1: taps of (500, 5, pos=499) sum to 0.0012). If this XPASSes, scipy is fixed: "
+        "replace hsmmgmr.emg.design.savgol_taps by savgol_coeffs(..., use='dot') and drop this "
+        "test"
+    ),
+)
+def test_scipy_savgol_coeffs_long_window_is_fixed_upstream() -> None:
+    # The filter's own taps (500 samples, degree 5, at the newest sample) sum to 1 like any
+    # Savitzky-Golay taps: a constant passes unchanged. scipy's must do the same once fixed,
+    # and agree with ours.
+    taps = scipy.signal.savgol_coeffs(500, 5, pos=499, use="dot")
+    assert taps.sum() == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(taps, savgol_taps(500, 5, 499), rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("odd", [False, True])
 def test_movmax_savgol_equals_loop_reference(odd: bool) -> None:
     fs = 200.0
@@ -332,6 +358,55 @@ def test_other_argument_errors() -> None:
     env.process(X_LONG[:10])
     with pytest.raises(ValueError, match="channels"):
         env.process(X_LONG[:10, :2])
+
+
+@pytest.mark.parametrize(
+    ("kind", "options"),
+    [
+        ("paper", {"highpass_hz": None, "ma_window_s": 0.02, "lowpass_hz": 4.0}),
+        ("rectify_lowpass", {"highpass_hz": 10.0, "lowpass_order": 4}),
+        ("movmax_savgol", {"mean": [0.1, 0.0, -0.2], "scale": 2.0, "savgol_window": 41}),
+        ("activation", {"gamma1": -0.6, "gamma2": -0.3, "delay": 4, "scale": [1.0, 2.0, 3.0]}),
+    ],
+)
+def test_typed_options_build_the_same_filter_as_keywords(kind: str, options: dict) -> None:
+    cls = {
+        "paper": PaperOptions,
+        "rectify_lowpass": RectifyLowpassOptions,
+        "movmax_savgol": MovmaxSavgolOptions,
+        "activation": ActivationOptions,
+    }[kind]
+    typed = Envelope(cls(**options), 200.0)
+    keyed = Envelope(kind, 200.0, **options)
+    assert typed.kind == keyed.kind == kind
+    assert repr(typed) == repr(keyed)
+    assert type(keyed.settings_) is cls
+    np.testing.assert_array_equal(typed.process(X_LONG), keyed.process(X_LONG))
+    if kind != "activation":
+        np.testing.assert_array_equal(
+            envelope(X_LONG, 200.0, cls(**options), causal=False),
+            envelope(X_LONG, 200.0, kind, causal=False, **options),
+        )
+
+
+def test_options_resolve_rate_dependent_defaults() -> None:
+    o = Envelope("movmax_savgol", 200.0).settings_
+    assert (o.movmax_window, o.savgol_window) == (seed003_window(50, 200.0), 100)
+    assert Envelope("paper", 200.0).options_["ma_window"] == 10  # 50 ms at 200 Hz
+    a = Envelope("activation", 1000.0).settings_
+    d = default_activation_params(1000.0)
+    assert (a.gamma1, a.gamma2, a.delay) == (d.gamma1, d.gamma2, d.delay)
+    # the dataclass keeps what the caller gave; only the Envelope's copy is resolved
+    assert MovmaxSavgolOptions().savgol_window is None
+
+
+def test_make_options_names_unknown_and_duplicate_settings() -> None:
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['lowpas_hz'\].*valid: \["):
+        make_options("paper", lowpas_hz=2.0)
+    with pytest.raises(ValueError, match="do not also pass"):
+        Envelope(PaperOptions(), 200.0, lowpass_hz=3.0)
+    with pytest.raises(ValueError, match="zero-phase"):
+        envelope(X_LONG, 200.0, ActivationOptions(), causal=False)
 
 
 def test_empty_chunk_is_allowed_and_does_not_change_state() -> None:

@@ -461,3 +461,78 @@ def test_joint_stiffness_at_one_tick_equals_the_batch_mapping():
         m.joint_stiffness_at(0.2, bad)
     with pytest.raises(ValueError, match="jacobian must be"):
         m.joint_stiffness_at(0.2, jac[:, :5])
+
+
+def test_one_tick_and_batch_give_the_same_stiffness_bit_for_bit():
+    """Eqs. (9), (23), (10) have one implementation each: the per-tick path is the batch one."""
+    from hsmmgmr.emg.stiffness import StiffnessMapper
+
+    rng = np.random.default_rng(13)
+    hit_min = hit_max = False
+    for kw in (
+        {"preset": "button"},
+        {"preset": "box", "hand_shape": "human"},
+        {"normalize": False},
+    ):
+        m = StiffnessMapper(**kw)
+        jac = rng.normal(size=(60, 6, 7)) * 0.4
+        p = np.concatenate([rng.random(50) * 2.0, [0.0, 1e-9, 5.0, 40.0], rng.random(6) * 0.1])
+        batch = m.from_cocontraction(p, jac)
+        ticks = [m.joint_stiffness_at(float(pi), ji) for pi, ji in zip(p, jac, strict=True)]
+        np.testing.assert_array_equal(np.stack(ticks), batch)
+        hit_min |= bool(np.any(batch == m.limits_.k_min))
+        hit_max |= bool(np.any(batch == m.limits_.k_max))
+    assert hit_min and hit_max  # both sides of the clamp of eq. (10) were exercised
+
+
+def test_cocontraction_batch_equals_one_chunk_stream_bit_for_bit():
+    from hsmmgmr.emg.stiffness import CocontractionStream
+
+    rng = np.random.default_rng(14)
+    eb, et = rng.random(777) * 3.0, rng.random(777)
+    for w in (2, 3, 40, 800):
+        np.testing.assert_array_equal(
+            CocontractionStream(w).process(eb, et), cocontraction_index(eb, et, window=w)
+        )
+
+
+class _Levels:
+    """A calibration that is not a ``Calibration``: fixed rest and MVC levels."""
+
+    def __init__(self, rest, mvc, envelope_kind="paper", fs=None):
+        self.rest, self.mvc = np.asarray(rest, float), np.asarray(mvc, float)
+        self.envelope_kind, self.fs = envelope_kind, fs
+
+    def apply(self, envelope):
+        return (np.asarray(envelope) - self.rest) / (self.mvc - self.rest)
+
+
+def test_calibration_argument_is_typed_by_the_protocol():
+    from hsmmgmr.emg.calibration import Calibration, EnvelopeCalibration
+
+    rng = np.random.default_rng(15)
+    emg = rng.normal(size=(2000, 2)) * np.linspace(0.2, 2.0, 2000)[:, None]
+    t = np.arange(2000) / 200.0
+    rest, mvc = np.array([0.05, 0.04]), np.array([1.5, 1.2])
+    cal = Calibration(baseline=rest, mvc=mvc, envelope_kind="paper", fs=200.0)
+    assert isinstance(cal, EnvelopeCalibration) and isinstance(
+        _Levels(rest, mvc), EnvelopeCalibration
+    )
+    m = StiffnessMapper()
+    # Calibration clips below rest at 0 and so does the mapper after any calibration: the same p
+    ref = m.cocontraction_from_emg(emg, t, cal)
+    np.testing.assert_allclose(
+        m.cocontraction_from_emg(emg, t, _Levels(rest, mvc, fs=200.0)), ref, rtol=1e-15
+    )
+    np.testing.assert_allclose(m.cocontraction_from_emg(emg, t, (rest, mvc)), ref, rtol=1e-15)
+    with pytest.raises(ValueError, match="envelope kind"):
+        m.cocontraction_from_emg(emg, t, _Levels(rest, mvc, envelope_kind="rectify_lowpass"))
+    with pytest.raises(ValueError, match="recorded at 100"):
+        m.cocontraction_from_emg(emg, t, _Levels(rest, mvc, fs=100.0))
+
+    class OnlyApply:
+        def apply(self, envelope):
+            return envelope
+
+    with pytest.raises(ValueError, match="calibration must be None, a Calibration"):
+        m.cocontraction_from_emg(emg, t, OnlyApply())
