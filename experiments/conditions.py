@@ -55,6 +55,7 @@ from experiments.common import (
     mean_interval,
     scc_joint_stiffness,
 )
+from experiments.tasks import make_task, paper_joint, task_axis  # noqa: F401 (old imports)
 from hsmmgmr.robots.controller import LIBFRANKA_D_GAINS, LIBFRANKA_K_GAINS
 from hsmmgmr.robots.scenes import FR3_ARMATURE
 
@@ -178,30 +179,12 @@ def _log(msg: str) -> None:
     print(msg, flush=True)
 
 
-def make_task(name: str):
-    """The default scene of a task."""
-    from hsmmgmr.robots.scenes import BoxTask, ButtonTask
-
-    return ButtonTask() if name == "button" else BoxTask()
-
-
 def perturbed(task):
     """Condition 4's scene (module docstring)."""
-    if hasattr(task, "lowered"):
+    if task.kind == "button":
         return task.lowered(0.005)
     x, y, yaw = task.box_start
     return dataclasses.replace(task, box_start=(x, y + BOX_SHIFT_M, yaw))
-
-
-def task_axis(name: str) -> int:
-    """Cartesian axis of the paper's position/force plots: z for the button, y for the box."""
-    return 2 if name == "button" else 1
-
-
-def paper_joint(name: str) -> int:
-    """0-based Panda joint standing for the paper's plotted joint (Baxter S1 -> Panda joint 2
-    for the button, Baxter E1 (elbow) -> Panda joint 4 for the box)."""
-    return 1 if name == "button" else 3
 
 
 @dataclass

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.tasks import make_task, paper_joint, task_axis
+
 COLORS = {"1": "k", "const": "C5", "2a": "C0", "2b": "C2", "3": "C3", "4": "C1", "high": "C4"}
 #: Line style of a variant suffix (a base condition's lines are solid, condition 4's dashed).
 LINESTYLES = {"": "-", "low": "-.", "hold": ":"}
@@ -206,7 +208,6 @@ def _plt():
 
 def make_figures(out, cfg, skill, demos, ks, refs, examples, policies, results) -> list[Path]:
     """Write all figures into ``out``; returns their paths (see module docstring)."""
-    from experiments.conditions import paper_joint, task_axis
 
     plt = _plt()
     out = Path(out)
@@ -247,7 +248,6 @@ def render_scene(path: Path, task_name: str, q=None) -> Path | None:
     except Exception as exc:  # noqa: BLE001 - the renderer module is optional here
         print(f"[{task_name}] scene render skipped: {exc.__class__.__name__}: {exc}")
         return None
-    from experiments.conditions import make_task
 
     try:
         render_scene_png(make_task(task_name), path, q=q)
