@@ -651,6 +651,7 @@ def run_task(job: dict) -> dict:
     n_max = int(round(cfg.max_task_s / CONTROL_DT))
     hold_n = max(1, int(round(cfg.grasp_hold_s / CONTROL_DT)))
     above, fired = 0, False
+    crossings_far = 0  # threshold crossings of any duration away from the target
     mode = "move"
     t_reach = t_done = None
     false_grasps = false_grasps_60 = 0
@@ -678,6 +679,8 @@ def run_task(job: dict) -> dict:
         if t_reach is None and dist <= cfg.success_radius_m:
             t_reach = t
         # Grasp trigger: output above threshold for grasp_hold_s, one event per crossing.
+        if out[3] > cfg.grasp_threshold and above == 0 and dist > cfg.false_grasp_radius_m:
+            crossings_far += 1
         above = above + 1 if out[3] > cfg.grasp_threshold else 0
         if above == 0:
             fired = False
@@ -715,6 +718,7 @@ def run_task(job: dict) -> dict:
         "false_grasps": false_grasps,
         "false_grasps_before_60s": false_grasps_60,
         "grasps": len(grasps),
+        "grasp_crossings_far": crossings_far,
         "final_distance_m": float(np.linalg.norm(target - robot.ee())),
         "duration_s": (k + 1) * CONTROL_DT,
         "trajectory": np.array(traj).tolist() if job["keep_traj"] else None,
@@ -772,9 +776,27 @@ def summarise(tasks: list, cfg: ReachConfig) -> dict:
         "false_grasps_per_task_under_60s": (
             float(np.mean([t["false_grasps"] for t in under60])) if under60 else None
         ),
+        "grasp_crossings_far_per_task": float(np.mean([t["grasp_crossings_far"] for t in tasks])),
         "direction": direction_table(tasks),
     }
     return out
+
+
+def paired_time_test(a: list, b: list, max_task_s: float) -> dict:
+    """Paired comparison of two conditions on the same targets (same order).
+
+    Task time = completion time, or ``max_task_s`` for a target not grasped in time (a lower
+    bound of its real time, so the difference is conservative when ``b`` fails more). Reports
+    the mean of ``b - a`` with its 95 % t interval and the two-sided Wilcoxon signed-rank p.
+    """
+    import scipy.stats
+
+    ta = np.array([t["completion_s"] if t["success"] else max_task_s for t in a])
+    tb = np.array([t["completion_s"] if t["success"] else max_task_s for t in b])
+    diff = tb - ta
+    m, lo, hi = mean_interval(diff)
+    p = float(scipy.stats.wilcoxon(ta, tb).pvalue) if np.any(diff != 0) and diff.size > 1 else 1.0
+    return {"n": int(diff.size), "mean_diff_s": m, "diff_ci95": [lo, hi], "wilcoxon_p": p}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -938,6 +960,19 @@ def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
             conditions[name] = summarise(ts, cfg)
             conditions[name]["offline"] = tr["offline"].get(name)
             curves[name] = success_curve([t["completion_s"] for t in ts], t_grid)
+    by_cond = {
+        n: sorted(
+            (t for t in tasks if f"{t['decoder']}/{t['session']}" == n), key=lambda t: t["index"]
+        )
+        for n in conditions
+    }
+    pairs = [(f"{d}/nominal", f"{d}/drift") for d in cfg.decoders]
+    pairs += [(f"nn/{s}", f"linear/{s}") for s in cfg.sessions]
+    paired = {
+        f"{b} - {a}": paired_time_test(by_cond[a], by_cond[b], cfg.max_task_s)
+        for a, b in pairs
+        if a in by_cond and b in by_cond
+    }
     results = {
         "study": "emg_reach (seed 003)",
         "settings": {
@@ -973,6 +1008,7 @@ def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
             "direction": "SH trial 2: +Y slower; SV: +X/-Y slower (Fig. 10)",
         },
         "conditions": conditions,
+        "paired_time_tests": paired,
         "success_vs_time": {"t_s": t_grid.tolist(), **{k: v.tolist() for k, v in curves.items()}},
         "tasks": tasks,
     }
@@ -1023,7 +1059,8 @@ def write_results(out_dir: Path, results: dict) -> None:
             [
                 "condition", "tasks", "successes", "success_rate", "ci_lo", "ci_hi",
                 "success_within_50s", "completion_median_s", "completion_max_s", "reach_mean_s",
-                "false_grasps_per_task", "offline_r2_velocity", "offline_grasp_accuracy",
+                "false_grasps_per_task", "grasp_crossings_far_per_task", "offline_r2_velocity",
+                "offline_grasp_accuracy",
             ]
         )  # fmt: skip
         for name, c in clean["conditions"].items():
@@ -1033,11 +1070,13 @@ def write_results(out_dir: Path, results: dict) -> None:
                     name, c["tasks"], c["successes"], c["success_rate"], *c["success_ci95"],
                     c["success_within_50s"], c["completion_s_median"], c["completion_s_max"],
                     c["reach_s_mean"], c["false_grasps_per_task"],
+                    c["grasp_crossings_far_per_task"],
                     off.get("r2_velocity_mean"), off.get("grasp_accuracy"),
                 ]
             )  # fmt: skip
     keys = ["decoder", "session", "index", "success", "completion_s", "reach_s", "false_grasps",
-            "false_grasps_before_60s", "grasps", "final_distance_m", "duration_s"]  # fmt: skip
+            "false_grasps_before_60s", "grasps", "grasp_crossings_far", "final_distance_m",
+            "duration_s"]  # fmt: skip
     with open(out_dir / "table_tasks.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([*keys, "target_x", "target_y", "target_z", "dir_x", "dir_y", "dir_z"])
@@ -1168,6 +1207,12 @@ def format_table(results: dict) -> str:
             f"{(med if med is not None else float('nan')):>9.1f} "
             f"{c['false_grasps_per_task']:>10.2f} {off.get('r2_velocity_mean', float('nan')):>7.2f}"
             f" {off.get('grasp_accuracy', float('nan')):>9.2f}"
+        )
+    for name, t in results.get("paired_time_tests", {}).items():
+        lo, hi = t["diff_ci95"]
+        lines.append(
+            f"time {name}: {t['mean_diff_s']:+.1f} s [{lo:+.1f}, {hi:+.1f}], "
+            f"Wilcoxon p = {t['wilcoxon_p']:.3g} (n = {t['n']})"
         )
     return "\n".join(lines)
 
