@@ -58,6 +58,7 @@ from experiments.common import (
 from experiments.tasks import make_task, paper_joint, task_axis  # noqa: F401 (old imports)
 from hsmmgmr.robots.controller import LIBFRANKA_D_GAINS, LIBFRANKA_K_GAINS
 from hsmmgmr.robots.scenes import FR3_ARMATURE
+from hsmmgmr.skill import DEFAULT_N_ITER
 
 #: Contact-force threshold separating free motion from contact [N].
 FREE_MOTION_FORCE_N = 0.5
@@ -121,7 +122,7 @@ class StudyConfig:
     states_stiffness: int = 20
     trials: int = 20
     seeds: tuple[int, ...] = (0, 1)
-    n_iter: int = 60
+    n_iter: int = DEFAULT_N_ITER  # the CLI's too (hsmmgmr.skill.DEFAULT_N_ITER)
     conditions: tuple[str, ...] = ("1", "const", "2a", "2b", "3", "4", "high")
     sweep: bool = True  # condition 1's gain sweep (x1, x3, x10; nominal and lowered button)
     hold: tuple[str, ...] = ("2a", "2b", "3")  # conditions also run under the hold

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -35,6 +36,7 @@ import numpy as np
 __all__ = ["main", "build_parser", "plot_skill"]
 
 PROG = "hsmmgmr"
+DEFAULT_N_ITER = 100  # = hsmmgmr.skill.DEFAULT_N_ITER (a test checks; not imported: fast --help)
 # The sub-commands import the toolkit (JAX, MuJoCo, Pinocchio: seconds) inside their functions,
 # so that --help, --version and usage errors answer at once.
 
@@ -62,6 +64,18 @@ def _floats(text: str, name: str) -> np.ndarray:
 
 def _warn(msg: str) -> None:
     print(f"{PROG}: warning: {msg}", file=sys.stderr)
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings of the toolkit (ConvergenceWarning, DataWarning) as one line each."""
+    _warn(f"{message} [{category.__name__}]")
 
 
 def _robot(args, n_joints: int):
@@ -141,6 +155,7 @@ def _cmd_fit(args) -> int:
         max_duration=args.max_duration,
         n_iter=args.iter,
         seed=args.seed,
+        verbose=_stderr_is_terminal(),  # a tqdm bar per model; else one line per model
     )
     skill.fit(
         demos,
@@ -547,7 +562,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-duration", type=int, metavar="D", help="d_max in samples (default 2.5 T/K)"
     )
-    p.add_argument("--iter", type=int, default=100, help="maximum EM iterations (default 100)")
+    p.add_argument(
+        "--iter",
+        type=int,
+        default=DEFAULT_N_ITER,
+        help=f"maximum EM iterations per model (default {DEFAULT_N_ITER}, as the studies)",
+    )
     p.add_argument("--seed", type=int, default=0, help="initialisation seed (default 0)")
     p.add_argument("--out", required=True, metavar="model.npz", help="output model file")
     p.add_argument(
@@ -638,7 +658,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         _check_counts(args)
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.showwarning = _show_warning
+            return int(args.func(args))
     except _UsageError as exc:
         if args.debug:
             raise

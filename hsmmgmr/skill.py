@@ -36,9 +36,15 @@ __all__ = [
     "phase_variance",
     "motion_window",
     "stiffness_from_emg",
+    "DEFAULT_N_ITER",
     "SKILL_FORMAT",
     "SKILL_VERSION",
 ]
+
+#: EM iteration limit of both HSMMs, for the CLI and the studies alike. The study's models
+#: converge (relative change <= 1e-6) in 43-49 iterations on the button task (docs/quickstart.md),
+#: so the limit only matters where EM has not converged, which ConvergenceWarning reports.
+DEFAULT_N_ITER = 100
 
 SKILL_FORMAT = "hsmmgmr.skill"
 SKILL_VERSION = 1
@@ -61,6 +67,8 @@ class Skill:
     max_duration : d_max in samples for both models; None -> ``ceil(2.5 T_max / K)`` per model.
     n_iter : maximum EM iterations per model.
     tol : EM convergence tolerance, passed to :meth:`HSMM.fit` (None: the model's default).
+    verbose : show each HSMM's EM progress (a tqdm bar on a terminal, see
+        :class:`hsmmgmr.models.HSMM`).
     dt : resampling step [s]; None -> median sampling step of the demonstrations.
     seed : seed of the HSMM initialisation.
     reg_covar : relative covariance regularisation of both HSMMs (``reg_covar * var(column)``
@@ -130,7 +138,7 @@ class Skill:
         n_states_motion: int = 15,
         n_states_stiffness: int = 20,
         max_duration: int | None = None,
-        n_iter: int = 100,
+        n_iter: int = DEFAULT_N_ITER,
         tol: float | None = None,
         dt: float | None = None,
         seed: int = 0,
@@ -138,6 +146,7 @@ class Skill:
         var_floor="auto",
         trim_rest: float | None = 0.05,
         contracting: bool = True,
+        verbose: bool = False,
     ) -> None:
         self.n_states_motion = n_states_motion
         self.n_states_stiffness = n_states_stiffness
@@ -152,6 +161,7 @@ class Skill:
             raise ValueError(f"trim_rest must be None or in [0, 1), got {trim_rest!r}")
         self.trim_rest = trim_rest
         self.contracting = bool(contracting)
+        self.verbose = bool(verbose)
 
     # ------------------------------------------------------------------ data preparation
     def prepare(
@@ -290,11 +300,12 @@ class Skill:
                 seed=self.seed,
                 reg_covar=self.reg_covar,
                 var_floor=floor,
+                verbose=self.verbose,
             ).fit(z, **kw)
-            hist = list(getattr(m, "log_likelihood_history_", []))
-            ll = float(hist[-1]) if hist else float(m.log_likelihood(z))
+            ll = float(m.log_likelihood_history_[-1])
             if progress is not None:
-                progress(f"  {name}: {len(hist)} EM iterations, log-likelihood {ll:.6g}")
+                state = "converged" if m.converged_ else "NOT converged (iteration limit)"
+                progress(f"  {name}: {m.n_iter_} EM iterations, {state}, log-likelihood {ll:.6g}")
             models.append(m)
             lls.append(ll)
         self.motion_model_, self.stiffness_model_ = models

@@ -183,3 +183,27 @@ def test_video_needs_simulate(planar_model, tmp_path):
         + ["--out", str(tmp_path / "r.csv")]
     )
     assert r.returncode == 2 and "--video needs --simulate" in r.stderr
+
+
+def test_one_default_for_em_iterations_in_the_cli_the_skill_and_the_study():
+    from experiments.conditions import StudyConfig, paper_config
+    from hsmmgmr import cli
+    from hsmmgmr.skill import DEFAULT_N_ITER, Skill
+
+    fit = cli.build_parser().parse_args(["fit", "x.csv", "--states", "3", "--out", "m.npz"])
+    assert fit.iter == DEFAULT_N_ITER == Skill().n_iter == StudyConfig().n_iter
+    assert paper_config("button").n_iter == paper_config("box").n_iter == DEFAULT_N_ITER
+
+
+def test_convergence_warning_is_one_line_on_the_cli(tmp_path):
+    r = _run(
+        ["fit", str(PLANAR / "demos"), "--states", "4", "--iter", "2", "--stiffness-from-emg"]
+        + CAL
+        + ROBOT
+        + ["--out", str(tmp_path / "m.npz")]
+    )
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "ConvergenceWarning" in ln]
+    assert len(lines) == 2 and all(ln.startswith("hsmmgmr: warning: HSMM") for ln in lines)
+    assert "Traceback" not in r.stderr and "skill.py" not in r.stderr
+    assert r.stdout.count("NOT converged (iteration limit)") == 2

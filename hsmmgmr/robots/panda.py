@@ -24,14 +24,21 @@ World frame = robot base frame (``panda_link0``), z up.
 from __future__ import annotations
 
 import functools
-import os
-import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pinocchio as pin
+
+from hsmmgmr._validate import vector
+from hsmmgmr.robots.urdf import (
+    ARM_JOINTS,
+    panda_urdf_path,
+    panda_urdf_xml,
+    urdf_limits,
+    urdf_visuals,
+    visual_meshes,
+)
 
 __all__ = [
     "ARM_JOINTS",
@@ -41,55 +48,12 @@ __all__ = [
     "Panda",
     "panda_urdf_path",
     "panda_urdf_xml",
+    "visual_meshes",
 ]
 
-ARM_JOINTS: tuple[str, ...] = tuple(f"panda_joint{i}" for i in range(1, 8))
 EE_FRAME = "panda_hand_tcp"
 #: Radius of the spherical contact probe centred on the end-effector point, m.
 TIP_RADIUS = 0.010
-
-_PACKAGE_PREFIX = "package://example-robot-data/robots/"
-
-
-@functools.lru_cache(maxsize=1)
-def _robots_dir() -> Path:
-    import example_robot_data
-
-    base = Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf"))
-    return base.resolve()
-
-
-def panda_urdf_path() -> Path:
-    """Path of the installed, unmodified Panda URDF of example-robot-data.
-
-    Returns
-    -------
-    pathlib.Path
-        ``.../share/example-robot-data/robots/panda_description/urdf/panda.urdf``.
-    """
-    path = _robots_dir() / "panda_description" / "urdf" / "panda.urdf"
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"Panda URDF not found at {path}; install the 'example-robot-data' package"
-        )
-    return path
-
-
-@functools.lru_cache(maxsize=1)
-def panda_urdf_xml() -> str:
-    """The Panda URDF text as both Pinocchio and MuJoCo read it (see the module docstring).
-
-    Returns
-    -------
-    str
-        URDF with absolute mesh paths, locked fingers and ``.stl`` meshes only.
-    """
-    text = panda_urdf_path().read_text()
-    text = text.replace(_PACKAGE_PREFIX, str(_robots_dir()) + "/")
-    text = re.sub(r"meshes/visual/(\w+)\.dae", r"meshes/collision/\1.stl", text)
-    # Lock the gripper: fingers closed (prismatic position 0) and rigidly attached to the hand.
-    text = text.replace('type="prismatic"', 'type="fixed"')
-    return text
 
 
 @functools.lru_cache(maxsize=1)
@@ -99,129 +63,6 @@ def _pin_model() -> pin.Model:
     if names != ARM_JOINTS:
         raise RuntimeError(f"unexpected Panda joints {names}; expected {ARM_JOINTS}")
     return model
-
-
-def _cache_root() -> Path:
-    env = os.environ.get("HSMMGMR_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "hsmmgmr"
-
-
-def _urdf_visuals() -> list[tuple[str, str, np.ndarray, np.ndarray]]:
-    """(link, dae stem, xyz, rpy) of every ``.dae`` visual in the original URDF."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.fromstring(panda_urdf_path().read_text())
-    out = []
-    for link in root.iter("link"):
-        for vis in link.findall("visual"):
-            mesh = vis.find("geometry/mesh")
-            if mesh is None or not mesh.get("filename", "").endswith(".dae"):
-                continue
-            origin = vis.find("origin")
-            xyz = (
-                np.fromstring(origin.get("xyz", "0 0 0"), sep=" ")
-                if origin is not None
-                else np.zeros(3)
-            )
-            rpy = (
-                np.fromstring(origin.get("rpy", "0 0 0"), sep=" ")
-                if origin is not None
-                else np.zeros(3)
-            )
-            out.append((link.get("name"), Path(mesh.get("filename")).stem, xyz, rpy))
-    return out
-
-
-@functools.lru_cache(maxsize=1)
-def visual_meshes() -> dict[str, list[tuple[str, tuple[float, float, float, float]]]]:
-    """The URDF's ``.dae`` visual meshes converted to STL (one file per colour), cached on disk.
-
-    Conversion (trimesh + pycollada) happens once per machine into ``$HSMMGMR_CACHE`` or
-    ``~/.cache/hsmmgmr`` (about 1 s); later calls read the index. Written atomically, so
-    concurrent processes are safe.
-
-    Returns
-    -------
-    dict
-        dae stem (e.g. ``"link3"``) -> list of (STL path, rgba in 0..1).
-
-    Raises
-    ------
-    RuntimeError
-        If trimesh/pycollada cannot read the files (callers fall back to collision meshes).
-    """
-    import json
-    import shutil
-    import tempfile
-
-    src = _robots_dir() / "panda_description" / "meshes" / "visual"
-    final = _cache_root() / "panda_visual_v1"
-    index = final / "index.json"
-    if index.is_file():
-        return {
-            k: [(str(final / p), tuple(c)) for p, c in v]
-            for k, v in json.loads(index.read_text()).items()
-        }
-    try:
-        import trimesh
-    except ImportError as err:  # pragma: no cover - trimesh is a dependency
-        raise RuntimeError("converting the Panda .dae visuals needs trimesh and pycollada") from err
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix="panda_visual_", dir=final.parent))
-    table: dict[str, list[tuple[str, list[float]]]] = {}
-    try:
-        for dae in sorted(src.glob("*.dae")):
-            scene = trimesh.load(dae, force="scene")
-            groups: dict[tuple, list] = {}
-            for mesh in scene.dump():
-                mat = getattr(mesh.visual, "material", None)
-                color = getattr(mat, "main_color", None)
-                rgba = tuple(
-                    np.asarray(color if color is not None else [200, 200, 200, 255]) / 255.0
-                )
-                groups.setdefault(rgba, []).append(mesh)
-            entries = []
-            for i, (rgba, meshes) in enumerate(groups.items()):
-                name = f"{dae.stem}_{i}.stl"
-                trimesh.util.concatenate(meshes).export(tmp / name)
-                entries.append((name, [float(c) for c in rgba]))
-            table[dae.stem] = entries
-        (tmp / "index.json").write_text(json.dumps(table))
-        try:
-            os.replace(tmp, final)
-        except OSError:  # another process won the race; use its files
-            shutil.rmtree(tmp, ignore_errors=True)
-    except Exception as err:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise RuntimeError(f"could not convert the Panda visual meshes in {src}: {err}") from err
-    return {
-        k: [(str(final / p), tuple(c)) for p, c in v]
-        for k, v in json.loads(index.read_text()).items()
-    }
-
-
-def _limits_from_urdf() -> dict[str, np.ndarray]:
-    """Joint position, velocity and effort limits parsed from the URDF text (independent of
-    Pinocchio, so tests can compare both)."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.fromstring(panda_urdf_xml())
-    out: dict[str, list[float]] = {"lower": [], "upper": [], "velocity": [], "effort": []}
-    joints = {j.get("name"): j for j in root.iter("joint")}
-    for name in ARM_JOINTS:
-        lim = joints[name].find("limit")
-        for key in out:
-            out[key].append(float(lim.get(key)))
-    return {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
-
-
-def _check_vec(name: str, x, n: int) -> np.ndarray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf: {arr}")
-    return arr
 
 
 @dataclass(frozen=True)
@@ -275,7 +116,7 @@ class Panda:
         self.model = _pin_model()
         self.data = self.model.createData()
         self.ee_frame_id = self.model.getFrameId(EE_FRAME)
-        lim = _limits_from_urdf()
+        lim = urdf_limits()
         self.q_lower = lim["lower"]
         self.q_upper = lim["upper"]
         self.dq_max = lim["velocity"]
@@ -284,7 +125,7 @@ class Panda:
 
     # ------------------------------------------------------------------ kinematics
     def _q(self, q) -> np.ndarray:
-        return _check_vec("q", q, self.nq)
+        return vector("q", q, self.nq)
 
     def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
         """End-effector (``panda_hand_tcp``) pose.
@@ -341,13 +182,13 @@ class Panda:
     def coriolis(self, q, dq) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, dq), shape (7, 7), such that C dq are those torques."""
         q = self._q(q)
-        dq = _check_vec("dq", dq, self.nq)
+        dq = vector("dq", dq, self.nq)
         return pin.computeCoriolisMatrix(self.model, self.data, q, dq).copy()
 
     def nonlinear_effects(self, q, dq) -> np.ndarray:
         """C(q, dq) dq + g(q), shape (7,), N m."""
         q = self._q(q)
-        dq = _check_vec("dq", dq, self.nq)
+        dq = vector("dq", dq, self.nq)
         return pin.nonLinearEffects(self.model, self.data, q, dq).copy()
 
     def static_deflection(self, q, k, force) -> np.ndarray:
@@ -373,10 +214,10 @@ class Panda:
         ndarray, shape (7,)
             Joint offset, rad.
         """
-        k = _check_vec("k", k, self.nq)
+        k = vector("k", k, self.nq)
         if np.any(k <= 0):
             raise ValueError(f"k must be > 0 for a static deflection, got {k}")
-        f = _check_vec("force", force, 3)
+        f = vector("force", force, 3)
         return self.jacobian(q)[:3].T @ f / k
 
     def within_limits(self, q, margin: float = 0.0) -> bool:
@@ -436,7 +277,7 @@ class Panda:
         -------
         ndarray, shape (7,) or IKResult
         """
-        target = _check_vec("pos", pos, 3)
+        target = vector("pos", pos, 3)
         q = np.clip(self._q(q_init), self.q_lower + limit_margin, self.q_upper - limit_margin)
         q0 = q.copy()
         R_t = None
@@ -618,7 +459,7 @@ class Panda:
         meshes = visual_meshes()
         for g in spec.geoms:
             g.group = 3  # collision meshes: hidden in renders (MjvOption shows groups 0-2)
-        for link, stem, xyz, rpy in _urdf_visuals():
+        for link, stem, xyz, rpy in urdf_visuals():
             body = spec.body(link)
             if body is None or stem not in meshes:
                 continue

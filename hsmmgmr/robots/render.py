@@ -2,11 +2,13 @@
 
 The OpenGL backend is chosen at the first render: ``MUJOCO_GL`` if set, else EGL (headless, works
 with Mesa or NVIDIA drivers), then OSMesa (software; needs ``libosmesa6``), then GLFW (needs a
-display). :func:`gl_backend` reports which one loaded, or raises :class:`RenderUnavailable`
+display). Each is probed in a fresh Python process (:func:`probe_backends`), so a failed one
+changes nothing here and the next can still load; only the chosen backend is imported into this
+process. :func:`gl_backend` reports which one works, or raises :class:`RenderUnavailable`
 naming what failed, so callers and tests can skip cleanly.
 
 The robot is drawn with the URDF's coloured ``.dae`` visuals, converted once to STL and cached
-(:func:`hsmmgmr.robots.panda.visual_meshes`), falling back to the collision meshes if the
+(:func:`hsmmgmr.robots.urdf.visual_meshes`), falling back to the collision meshes if the
 conversion fails; the probe is red.
 """
 
@@ -15,6 +17,9 @@ from __future__ import annotations
 import functools
 import importlib
 import os
+import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -28,6 +33,7 @@ __all__ = [
     "OffscreenRenderer",
     "RenderUnavailable",
     "gl_backend",
+    "probe_backends",
     "render_rollout",
     "render_scene_png",
 ]
@@ -45,24 +51,89 @@ class RenderUnavailable(RuntimeError):
     """No OpenGL backend could be loaded (message lists what was tried and why it failed)."""
 
 
-@functools.lru_cache(maxsize=1)
-def _probe_backend() -> tuple[str | None, str]:
-    env = os.environ.get("MUJOCO_GL")
-    order = [env.lower()] if env else ["egl", "osmesa", "glfw"]
+#: Run in a fresh interpreter per backend: create and free a 16 x 16 context; on failure print
+#: the exception (the context's own ``__del__`` noise goes to the discarded stderr).
+_PROBE = """
+import importlib, sys
+try:
+    mod = importlib.import_module("mujoco." + sys.argv[1])
+    ctx = mod.GLContext(16, 16)
+    ctx.make_current()
+    ctx.free()
+except Exception as err:
+    print(f"{type(err).__name__}: {err}")
+    sys.exit(1)
+"""
+#: Seconds a backend probe may take (importing mujoco and creating a context: ~0.5 s).
+PROBE_TIMEOUT = 60.0
+
+
+def _backend_env(name: str, env: dict[str, str]) -> dict[str, str]:
+    """``env`` with what backend ``name`` needs before OpenGL is first imported."""
+    out = dict(env)
+    out["MUJOCO_GL"] = name
+    if name in ("egl", "osmesa"):
+        out["PYOPENGL_PLATFORM"] = name
+    return out
+
+
+def probe_backends(
+    order: tuple[str, ...] = ("egl", "osmesa", "glfw"), env: dict[str, str] | None = None
+) -> tuple[str | None, str]:
+    """The first backend of ``order`` that creates an OpenGL context, and why the others failed.
+
+    Each backend is tried in its own fresh Python process (with ``MUJOCO_GL`` and, for EGL and
+    OSMesa, ``PYOPENGL_PLATFORM`` set for it there), so a failed attempt leaves nothing behind
+    in this process: no environment variable, no half-imported OpenGL platform, no traceback.
+
+    Parameters
+    ----------
+    order : tuple of str
+        Backends to try, e.g. ``("egl", "osmesa", "glfw")``.
+    env : dict, optional
+        Environment of the probe processes (default ``os.environ``).
+
+    Returns
+    -------
+    name : str or None
+        The first backend that worked, None if none did.
+    why : str
+        ``"name: Error: message"`` of each failed attempt, ``"; "``-joined ("" if the first
+        one worked).
+    """
+    base = dict(os.environ if env is None else env)
     errors = []
     for name in order:
         try:
-            if name in ("egl", "osmesa"):
-                # The PyOpenGL platform must be chosen before OpenGL is first imported.
-                os.environ.setdefault("PYOPENGL_PLATFORM", name)
-            mod = importlib.import_module(f"mujoco.{name}")
-            ctx = mod.GLContext(16, 16)
-            ctx.make_current()
-            ctx.free()
-            return name, ""
-        except Exception as err:  # noqa: BLE001 - any failure means "backend unusable"
-            errors.append(f"{name}: {type(err).__name__}: {err}")
+            r = subprocess.run(
+                [sys.executable, "-c", _PROBE, name],
+                env=_backend_env(name, base),
+                capture_output=True,
+                text=True,
+                timeout=PROBE_TIMEOUT,
+            )
+        except subprocess.TimeoutExpired:
+            errors.append(f"{name}: no context within {PROBE_TIMEOUT:g} s")
+            continue
+        if r.returncode == 0:
+            return name, "; ".join(errors)
+        reason = r.stdout.strip().splitlines()[-1:] or [f"exit status {r.returncode}"]
+        errors.append(f"{name}: {reason[0]}")
     return None, "; ".join(errors)
+
+
+@functools.lru_cache(maxsize=1)
+def _probe_backend() -> tuple[str | None, str]:
+    env = os.environ.get("MUJOCO_GL")
+    return probe_backends((env.lower(),) if env else ("egl", "osmesa", "glfw"))
+
+
+def _load_backend(name: str):
+    """Import MuJoCo's GL module of ``name`` in this process (the probed backend only)."""
+    if name in ("egl", "osmesa") and "OpenGL" not in sys.modules:
+        # PyOpenGL reads its platform once, at its first import.
+        os.environ["PYOPENGL_PLATFORM"] = name
+    return importlib.import_module(f"mujoco.{name}")
 
 
 def gl_backend() -> str:
@@ -101,8 +172,7 @@ class OffscreenRenderer:
                 f"image {width}x{height} exceeds the model's offscreen buffer "
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}"
             )
-        mod = importlib.import_module(f"mujoco.{name}")
-        self._ctx = mod.GLContext(width, height)
+        self._ctx = _load_backend(name).GLContext(width, height)
         self._ctx.make_current()
         self.model = model
         self.width, self.height = int(width), int(height)
@@ -265,8 +335,6 @@ def render_rollout(
             optimize=True,
         )
     else:
-        import shutil
-
         if shutil.which("ffmpeg") is None:
             raise RenderUnavailable("writing .mp4 needs ffmpeg on PATH; use .gif instead")
         import matplotlib

@@ -69,3 +69,35 @@ def test_missing_backend_raises_a_clear_error(monkeypatch):
         gl_backend()
     with pytest.raises(RenderUnavailable, match="no libEGL"):
         render_scene_png(ButtonTask(), "unused.png")
+
+
+def test_backend_fallback_is_probed_for_real_and_leaves_this_process_alone(capfd):
+    # No stub: each backend is tried in its own interpreter. An unknown backend fails there
+    # (MuJoCo refuses the MUJOCO_GL value), and the probe must fall through to the same answer as without it;
+    # the environment of this process is unchanged and no traceback reaches its stderr.
+    import os
+
+    from hsmmgmr.robots.render import probe_backends
+
+    env_before = dict(os.environ)
+    name, why = probe_backends(("nosuch", "egl", "osmesa", "glfw"))
+    assert why.startswith("nosuch: ")
+    assert name == probe_backends(("egl", "osmesa", "glfw"))[0]
+    assert dict(os.environ) == env_before
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_osmesa_is_tried_with_its_own_platform_after_egl_fails(capfd):
+    # EGL made to fail for real in its probe (a device index that does not exist; where EGL is
+    # missing it fails anyway). OSMesa must then be tried with PYOPENGL_PLATFORM=osmesa, not
+    # the 'egl' the EGL attempt needed: it either works or fails for a reason of its own.
+    import os
+
+    from hsmmgmr.robots.render import probe_backends
+
+    env = dict(os.environ, MUJOCO_EGL_DEVICE_ID="999")
+    name, why = probe_backends(("egl", "osmesa"), env=env)
+    assert why.startswith("egl: ")
+    assert "set to 'egl'" not in why
+    assert name == "osmesa" or "osmesa: " in why
+    assert "Traceback" not in capfd.readouterr().err

@@ -263,7 +263,7 @@ def test_no_cocontraction_change_with_speed(teachers, kind):
     v = teacher.variation(0)
     touch = plan.x_tip[np.argmin(np.abs(plan.time - plan.contact_time))]
     dist = contact_distance(plan.x_tip, touch, kind)
-    act = teacher._activation(plan.emg_time, plan.time, dist, v, fluctuate=False)
+    act = teacher.activation(plan.emg_time, plan.time, dist, v, fluctuate=False)
     d_e = np.interp(plan.emg_time, plan.time, dist)
     far = np.interp(plan.emg_time + 0.5, plan.time, dist) > v.onset_distance
     far &= d_e > v.onset_distance
@@ -275,7 +275,7 @@ def test_no_cocontraction_change_with_speed(teachers, kind):
     for m in range(2):
         assert abs(np.corrcoef(s_e[far], plan.activation[far, m])[0, 1]) < 0.5
     # the same path at half the speed: the same rest and contact levels
-    slow = teacher._activation(2 * plan.emg_time, 2 * plan.time, dist, v, fluctuate=False)
+    slow = teacher.activation(2 * plan.emg_time, 2 * plan.time, dist, v, fluctuate=False)
     np.testing.assert_allclose(slow.max(axis=0), act.max(axis=0), rtol=1e-12)
     np.testing.assert_allclose(slow.min(axis=0), act.min(axis=0), rtol=1e-12)
 
