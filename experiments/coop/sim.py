@@ -1,0 +1,568 @@
+"""One session of the cooperative-holding study (seed 002): calibration, then the 1-D task.
+
+A *trial* (session) of trial index ``i`` draws, from ``seed`` and ``i`` only, the person's
+calibration forces, the drift and every noise realisation, so every condition of trial ``i``
+sees the same person and the same drift (``docs/cooperative_holding.md``).
+
+Loop rates: physics and the joint impedance controller (eq. 22 of the paper) at 1 kHz; the
+person model, sEMG, envelope, force estimator, learner, admittance law and the differential
+inverse kinematics at 200 Hz (the sEMG rate), their outputs held over the five physics steps.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from hsmmgmr.emg import (
+    Envelope,
+    TappedDelayEstimator,
+    activation_filter,
+    envelope,
+    fit_activation_filter,
+    r2_score,
+)
+from hsmmgmr.models.gpomdp import GPOMDP
+from hsmmgmr.robots.admittance import admittance_step
+from hsmmgmr.robots.cartesian import dls_joint_velocity
+from hsmmgmr.robots.controller import LIBFRANKA_K_GAINS, ImpedanceController
+from hsmmgmr.robots.cooperative import (
+    GRAVITY,
+    CooperativeScene,
+    CooperativeTask,
+    Drift,
+    EMGModel,
+    MuscleSet,
+    PlanarArm,
+    solve_transpose_2x2,
+)
+
+#: Conditions of issue 11, in order.
+CONDITIONS = ("oracle", "fixed", "drift", "drift+gpomdp", "no-estimator")
+CONDITION_LABELS = {
+    "oracle": "1 oracle (true hand force)",
+    "fixed": "2 fixed estimator, no drift",
+    "drift": "3 fixed estimator, drift",
+    "drift+gpomdp": "4 estimator + GPOMDP, drift",
+    "no-estimator": "5 no estimator (robot holds)",
+}
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+FS = 200.0
+SUB = 5  # physics steps per 200 Hz tick
+
+
+@dataclass
+class SessionConfig:
+    """Every setting of a session (documented in docs/cooperative_holding.md).
+
+    Admittance: the seed's eq. (10) ``M z'' + C z' + K z = A (f_est - f_u)`` with
+    ``f_u = m/2 (g + z'')``; the acceleration part is moved to the left side
+    (``M_eff = M_a + A m / 2``) so the law is solved without an algebraic loop.
+    """
+
+    n_segments: int = 20
+    segment_s: float = 2.0
+    move_s: float = 1.0
+    # admittance (seed: M 0.2 kg, C 1.0 N s/m, K 0.1 N/m, A 2.0; C changed, see docs)
+    adm_mass: float = 0.2
+    adm_damping: float = 30.0
+    adm_stiffness: float = 0.1
+    adm_gain: float = 2.0
+    # person
+    person_kp: float = 150.0
+    person_kd: float = 20.0
+    person_kx: float = 100.0
+    person_dx: float = 10.0
+    drift_magnitude: float = 0.3
+    # estimator
+    variant: str = "delay"  # "delay": 30-tap line (sec. 4.3); "activation": eq. 23 + eq. 30
+    n_taps: int = 30
+    calib_postures: int = 5
+    calib_s_per_posture: float = 8.0
+    # learner (eqs. 18-21, appendix B)
+    alpha_p: float = 3e-3
+    #: 200 Hz ticks per learner decision: the action is held, the reward is averaged over it
+    policy_ticks: int = 20
+    #: "phase": one baseline per decision index within a segment; "running": appendix B
+    baseline: str = "phase"
+    beta: float = 0.99
+    sigma_scale: float = 1.0
+    reward_sigma: tuple[float, float] = (0.2, 0.002)
+    gamma_a: float = 0.1
+    gamma_emg: float = 0.1
+    # robot
+    #: constant action added to f_est when no learner runs (finite-difference diagnostics)
+    action_offset: float = 0.0
+    ik_gain: float = 20.0
+    ik_damping: float = 0.01
+    task: CooperativeTask = field(default_factory=CooperativeTask)
+    muscles: MuscleSet = field(default_factory=MuscleSet)
+
+    def __post_init__(self) -> None:
+        if self.variant not in ("delay", "activation"):
+            raise ValueError(f"variant must be 'delay' or 'activation', got {self.variant!r}")
+        for name in ("adm_mass", "segment_s", "move_s", "person_kp", "alpha_p"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.move_s > self.segment_s:
+            raise ValueError("move_s must not exceed segment_s")
+        if self.baseline not in ("phase", "running"):
+            raise ValueError(f"baseline must be 'phase' or 'running', got {self.baseline!r}")
+        if int(self.n_segments) < 3:
+            raise ValueError(f"n_segments must be >= 3, got {self.n_segments}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["task"] = asdict(self.task)
+        d["muscles"] = asdict(self.muscles)
+        return d
+
+
+# ------------------------------------------------------------------------------------------
+# targets and reward
+# ------------------------------------------------------------------------------------------
+def target_sequence(task: CooperativeTask, n_segments: int) -> np.ndarray:
+    """Target heights (n_segments + 1,) m: start at the middle, then mid-high-mid-low cycle."""
+    lo, mid, hi = task.targets
+    cyc = (hi, mid, lo, mid)
+    return np.array([mid] + [cyc[k % 4] for k in range(n_segments)])
+
+
+def min_jerk(t: float, t0: float, dur: float, z0: float, z1: float) -> tuple[float, float, float]:
+    """Minimum-jerk position, velocity, acceleration from z0 to z1 over [t0, t0 + dur]."""
+    s = min(max((t - t0) / dur, 0.0), 1.0)
+    dz = z1 - z0
+    p = z0 + dz * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    if s <= 0.0 or s >= 1.0:
+        return p, 0.0, 0.0
+    v = dz * (30 * s**2 - 60 * s**3 + 30 * s**4) / dur
+    a = dz * (60 * s - 180 * s**2 + 120 * s**3) / dur**2
+    return p, v, a
+
+
+def reward(
+    t: float,
+    z: float,
+    t_target: float,
+    z_target: float,
+    ddq: np.ndarray,
+    m: np.ndarray,
+    sigma: tuple[float, float],
+    gamma_a: float,
+    gamma_emg: float,
+) -> float:
+    """Eq. (21) for the 1-D task: load state x = (t, z), target d = (t_target, z_target).
+
+    ``N(x; d, diag(sigma)) - gamma_A sum_k exp(-ddq_k^2) - gamma_EMG sum_j m_j`` with the
+    2-D normal density (the seed's 4-D one has ``(2 pi)^2``; here the state has 2 entries).
+    The second term is implemented as printed (a penalty that is largest for a still robot);
+    docs/cooperative_holding.md discusses it.
+    """
+    st, sz = sigma
+    q = (t - t_target) ** 2 / st + (z - z_target) ** 2 / sz
+    dens = np.exp(-0.5 * q) / (2.0 * np.pi * np.sqrt(st * sz))
+    return float(dens - gamma_a * np.sum(np.exp(-(ddq**2))) - gamma_emg * np.sum(m))
+
+
+def rotation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    """Small-angle orientation error ``0.5 sum_i R[:, i] x R_des[:, i]`` (rad, world axes)."""
+    a, b = R, R_des
+    return 0.5 * np.array(
+        [
+            np.dot(a[1], b[2]) - np.dot(a[2], b[1]),
+            np.dot(a[2], b[0]) - np.dot(a[0], b[2]),
+            np.dot(a[0], b[1]) - np.dot(a[1], b[0]),
+        ]
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# calibration
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Calibration:
+    """Fitted force estimator of one person (torques from sEMG, force via the arm posture)."""
+
+    estimator: TappedDelayEstimator
+    scale: np.ndarray  # per-channel envelope normalisation
+    variant: str
+    act_params: dict | None
+    r2_torque: np.ndarray  # validation R^2 of the two joint torques
+    adj_r2_torque: np.ndarray
+    r2_force_z: float
+    rmse_force_z: float
+
+    def envelope_stream(self) -> Envelope:
+        if self.variant == "delay":
+            return Envelope("paper", fs=FS, n_channels=4, ma_window_s=5 / FS, lowpass_hz=3.6)
+        p = self.act_params
+        return Envelope(
+            "activation",
+            fs=FS,
+            n_channels=4,
+            gamma1=p["gamma1"],
+            gamma2=p["gamma2"],
+            delay=p["delay"],
+            scale=self.scale,
+        )
+
+
+def _smooth_profile(rng, n: int, lo: float, hi: float, knot_s: float = 0.8) -> np.ndarray:
+    n_knots = int(np.ceil(n / (knot_s * FS))) + 2
+    knots = rng.uniform(lo, hi, n_knots)
+    t = np.arange(n) / FS
+    y = np.interp(t, np.arange(n_knots) * knot_s, knots)
+    w = int(0.2 * FS)
+    return np.convolve(np.pad(y, (w, w), mode="edge"), np.ones(w) / w, mode="same")[w:-w]
+
+
+def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> Calibration:
+    """Isometric calibration: the person pushes in known directions at five postures.
+
+    The hand is held at ``calib_postures`` heights spanning the task (shuffled), pushing with
+    smooth random forces (vertical 0-25 N, horizontal +-5 N); sEMG without drift (s = 0).
+    The estimator maps the normalised envelopes to the two joint torques (teacher:
+    ``J^T F`` of the true force and posture, the seed's inverse-dynamics teacher of eq. 6);
+    the hand force is then ``J^-T tau`` from the posture (eq. 9's role). Fitted on the first
+    80 % of the recording, scored on the last 20 % (a posture not in the fit).
+    """
+    task, mus = cfg.task, cfg.muscles
+    per = int(cfg.calib_s_per_posture * FS)
+    lo, _, hi = task.targets
+    heights = rng.permutation(np.linspace(lo - 0.01, hi + 0.01, cfg.calib_postures))
+    n = per * cfg.calib_postures
+    fz = _smooth_profile(rng, n, 0.0, 25.0)
+    fx = _smooth_profile(rng, n, -5.0, 5.0)
+    x_h = task.hand_start[0]
+    J_post = np.array([arm.jacobian(arm.ik((x_h, z))) for z in heights])
+    J = np.repeat(J_post, per, axis=0)
+    tau_des = np.einsum("tij,ti->tj", J, np.stack([fx, fz], axis=1))
+    e = mus.excitation(tau_des)
+    b, a = mus.filter_coeffs()
+    import scipy.signal
+
+    act = scipy.signal.lfilter(b, a, e, axis=0)
+    tau = mus.torque(act)
+    f_true = np.linalg.solve(np.transpose(J, (0, 2, 1)), tau[..., None])[..., 0]
+    drift0 = Drift.none()
+    emg = EMGModel(n, FS, seed=rng)
+    raw = emg.batch(e, drift0.gains(0.0), drift0.mixing(0.0, emg.crosstalk))
+    n_fit = int(0.8 * n)
+    if cfg.variant == "delay":
+        env = envelope(raw, FS, kind="paper", ma_window_s=5 / FS, lowpass_hz=3.6)
+        scale = np.percentile(env[:n_fit], 95, axis=0)
+        feats = env / scale
+        est = TappedDelayEstimator(n_lags=cfg.n_taps)
+        act_params = None
+    else:
+        env = envelope(raw, FS, kind="rectify_lowpass")
+        scale = np.percentile(env[:n_fit], 95, axis=0)
+        e_n = env / scale
+        p = fit_activation_filter(e_n[:n_fit, 2], tau[:n_fit, 1], FS)
+        feats = activation_filter(e_n, p.gamma1, p.gamma2, p.delay)
+        est = TappedDelayEstimator(n_lags=1)
+        act_params = {"gamma1": p.gamma1, "gamma2": p.gamma2, "delay": int(p.delay)}
+    est.fit(feats[:n_fit], tau[:n_fit])
+    tau_hat = est.predict(feats)[n_fit:]
+    r2_t = np.atleast_1d(r2_score(tau[n_fit:], tau_hat))
+    from hsmmgmr.emg import adjusted_r2
+
+    adj = np.atleast_1d(adjusted_r2(tau[n_fit:], tau_hat, est.n_features_))
+    f_hat = np.linalg.solve(np.transpose(J[n_fit:], (0, 2, 1)), tau_hat[..., None])[..., 0]
+    r2_f = float(r2_score(f_true[n_fit:, 1], f_hat[:, 1]))
+    rmse_f = float(np.sqrt(np.mean((f_true[n_fit:, 1] - f_hat[:, 1]) ** 2)))
+    return Calibration(est, scale, cfg.variant, act_params, r2_t, adj, r2_f, rmse_f)
+
+
+# ------------------------------------------------------------------------------------------
+# the session
+# ------------------------------------------------------------------------------------------
+def trial_rng(seed: int, trial: int, stream: int) -> np.random.Generator:
+    """Independent generator of trial ``trial``, stream 0 calibration, 1 drift, 2 task sEMG,
+    3 learner (the same for every condition)."""
+    return np.random.default_rng([int(seed), int(trial), int(stream)])
+
+
+class _Workspace:
+    """Per-process objects reused between sessions (the compiled scene and the controller)."""
+
+    def __init__(self, cfg: SessionConfig) -> None:
+        self.scene = CooperativeScene(cfg.task)
+        self.ctrl = ImpedanceController(self.scene.panda)
+
+
+_WS: dict[int, _Workspace] = {}
+
+
+def workspace(cfg: SessionConfig) -> _Workspace:
+    key = hash(repr(cfg.task))
+    if key not in _WS:
+        _WS[key] = _Workspace(cfg)
+    return _WS[key]
+
+
+def run_session(
+    condition: str, trial: int, seed: int, cfg: SessionConfig, keep_log: bool = False
+) -> dict:
+    """Run one condition of one trial; returns metrics, per-segment rows and (optionally) a log.
+
+    Parameters
+    ----------
+    condition : one of :data:`CONDITIONS`
+    trial, seed : int
+        Trial index and study seed (they fix the person's calibration, drift and noise).
+    cfg : SessionConfig
+    keep_log : bool
+        Also return the 200 Hz time series (for figures).
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    t_wall = time.perf_counter()
+    task, mus = cfg.task, cfg.muscles
+    ws = workspace(cfg)
+    sc, ctrl, panda = ws.scene, ws.ctrl, ws.scene.panda
+    arm = PlanarArm(task.shoulder)
+    cal = calibrate(cfg, arm, trial_rng(seed, trial, 0))
+    drifting = condition in ("drift", "drift+gpomdp")
+    drift = Drift.draw(trial_rng(seed, trial, 1), magnitude=cfg.drift_magnitude)
+    if not drifting:
+        drift = Drift.none()
+    n_ticks = int(round(cfg.n_segments * cfg.segment_s * FS))
+    emg = EMGModel(n_ticks, FS, seed=trial_rng(seed, trial, 2))
+    learner = None
+    seg_ticks = int(round(cfg.segment_s * FS))
+    n_phases = max(1, seg_ticks // cfg.policy_ticks)
+    if condition == "drift+gpomdp":
+        learner = GPOMDP(
+            4,
+            1,
+            alpha_p=cfg.alpha_p,
+            # beta is per 200 Hz tick (the sEMG rate): its 0.5 s memory is kept per decision
+            beta=cfg.beta**cfg.policy_ticks,
+            sigma_scale=cfg.sigma_scale,
+            n_baselines=n_phases if cfg.baseline == "phase" else 1,
+            seed=trial_rng(seed, trial, 3),
+        )
+    env_stream = cal.envelope_stream()
+    est = cal.estimator
+    n_lags = est.n_lags
+    coef = est.coef_
+    icpt = est.intercept_
+    hist = np.zeros((n_lags, 4))
+    b_act, a_act = mus.filter_coeffs()
+    d_act = len(b_act) - 1
+    alpha_act = b_act[-1]
+    e_buf = np.zeros((d_act + 1, 4))
+    u1 = np.zeros(4)
+    u2 = np.zeros(4)
+    targets = target_sequence(task, cfg.n_segments)
+
+    sc.reset()
+    q_cmd = sc.q_start.copy()
+    dq_cmd = np.zeros(7)
+    k_joint = np.asarray(LIBFRANKA_K_GAINS, dtype=np.float64)
+    x0 = np.asarray(task.ee_start, dtype=np.float64)
+    m_load = task.load_mass
+    share = task.share_force
+    m_eff = np.array([cfg.adm_mass + cfg.adm_gain * 0.5 * m_load])
+    adm = (
+        m_eff,
+        np.array([cfg.adm_damping]),
+        np.array([cfg.adm_stiffness]),
+        np.array([cfg.adm_gain]),
+        np.array([x0[2]]),
+    )
+    z_ref, v_ref, a_ref = np.array([x0[2]]), np.zeros(1), np.zeros(1)
+    x_h0 = task.hand_start[0]
+    dt_slow = SUB * sc.dt
+    tau_ff = np.zeros(7)
+    a_pol = cfg.action_offset
+    r_acc = 0.0
+    hand_force = np.zeros(3)
+
+    cols = (
+        "t z_load z_des z_ref f_true f_est f_inp action reward effort a0 a1 a2 a3 m0 m1 m2 m3"
+    ).split()
+    log = np.zeros((n_ticks, len(cols)))
+    diverged_at = None
+    try:
+        for k in range(n_ticks):
+            t = k / FS
+            seg = min(int(t // cfg.segment_s), cfg.n_segments - 1)
+            t0 = seg * cfg.segment_s
+            z_d, v_d, acc_d = min_jerk(t, t0, cfg.move_s, targets[seg], targets[seg + 1])
+            # --- measurements (motion capture of the hand, robot encoders, validation sensor)
+            hp, hv = sc.hand_pos(), sc.hand_vel()
+            theta = arm.ik((hp[0], hp[2]))
+            Jh = arm.jacobian(theta)
+            f_true = float(sc.hand_force()[2])
+            z_load = float(sc.load_pos()[2])
+            # --- the person: intended force, muscles, activation dynamics, hand force
+            s_drift = float(drift.level(t))
+            fz_des = 0.5 * m_load * (GRAVITY + acc_d) + cfg.person_kp * (z_d - hp[2])
+            fz_des += cfg.person_kd * (v_d - hv[2])
+            fx_des = cfg.person_kx * (x_h0 - hp[0]) - cfg.person_dx * hv[0]
+            tau_des = Jh.T @ np.array([fx_des, fz_des])
+            exc = mus.excitation(tau_des, drift.cocontraction_rise * s_drift)
+            e_buf[1:] = e_buf[:-1]
+            e_buf[0] = exc
+            u = alpha_act * e_buf[d_act] - a_act[1] * u1 - a_act[2] * u2
+            u2, u1 = u1, u
+            f_mus = solve_transpose_2x2(Jh, mus.torque(u))
+            hand_force[0], hand_force[2] = f_mus[0], f_mus[1]
+            # --- sEMG, envelope, force estimate (eq. 14 on the torques, eq. 9's posture map)
+            raw = emg.sample(k, exc, drift.gains(s_drift), drift.mixing(s_drift, emg.crosstalk))
+            env = env_stream.process(raw[None, :])[0]
+            m = env if cal.variant == "activation" else env / cal.scale
+            hist[1:] = hist[:-1]
+            hist[0] = m
+            tau_est = hist.reshape(-1) @ coef + icpt
+            f_est = float(solve_transpose_2x2(Jh, tau_est)[1])
+            # --- learner: reward of the state reached by the previous action, then a new action
+            r = reward(
+                t,
+                z_load,
+                t0 + cfg.move_s,
+                targets[seg + 1],
+                sc.data.qacc[:7],
+                m,
+                cfg.reward_sigma,
+                cfg.gamma_a,
+                cfg.gamma_emg,
+            )
+            r_acc += r
+            if learner is not None and k % cfg.policy_ticks == 0:
+                if k > 0:
+                    phase = (
+                        ((k - 1) % seg_ticks) // cfg.policy_ticks if cfg.baseline == "phase" else 0
+                    )
+                    learner.update(r_acc / cfg.policy_ticks, phase=min(phase, n_phases - 1))
+                a_pol = float(learner.act(m)[0])
+                r_acc = 0.0
+            # --- robot: admittance reference, differential IK, feed-forward of its share
+            if condition == "oracle":
+                f_inp = f_true
+            elif condition == "no-estimator":
+                f_inp = share  # nothing drives the admittance: the robot holds its height
+            else:
+                f_inp = f_est + a_pol
+            if condition != "no-estimator":
+                z_ref, v_ref, a_ref = admittance_step(
+                    z_ref, v_ref, np.array([f_inp - share]), dt_slow, *adm
+                )
+            p_cmd, R_cmd = panda.fk(q_cmd)
+            e_p = np.array([x0[0], x0[1], z_ref[0]]) - p_cmd
+            e_r = rotation_error(R_cmd, R_DOWN)
+            v6 = np.concatenate([[0.0, 0.0, v_ref[0]] + cfg.ik_gain * e_p, cfg.ik_gain * e_r])
+            dq_cmd = dls_joint_velocity(panda.jacobian(q_cmd), v6, cfg.ik_damping)
+            q = sc.data.qpos[:7]
+            Jr = panda.jacobian(q.copy())
+            tau_ff = Jr[:3].T @ np.array([0.0, 0.0, 0.5 * m_load * (GRAVITY + a_ref[0])])
+            log[k] = (
+                t,
+                z_load,
+                z_d,
+                z_ref[0],
+                f_true,
+                f_est,
+                f_inp,
+                a_pol,
+                r,
+                float(u @ u),
+                *u,
+                *m,
+            )
+            # --- 1 kHz joint impedance (eq. 22) with the held commands
+            for _ in range(SUB):
+                q_cmd = q_cmd + dq_cmd * sc.dt
+                qm = sc.data.qpos[:7].copy()
+                dqm = sc.data.qvel[:7].copy()
+                tau = ctrl.tick(qm, dqm, q_cmd, dq_cmd, k_joint, sc.mass_matrix(), sc.bias())
+                sc.step(tau + tau_ff, hand_force)
+            if not np.isfinite(sc.data.qpos).all():
+                raise RuntimeError(
+                    f"physics diverged at t = {t:.3f} s ({condition}, trial {trial})"
+                )
+    except ValueError as err:
+        # The person's hand left the arm's reach: the robot ran away with the load (a
+        # diverged learner); the person would let go. Reported, never hidden.
+        if "out of the arm's reach" not in str(err):
+            raise
+        diverged_at = k / FS
+    if diverged_at is None:
+        out = summarise(log, cols, targets, cfg)
+    else:
+        out = {name: float("nan") for name in SUMMARY_KEYS}
+        out["segments"] = []
+    out.update(
+        diverged=diverged_at is not None,
+        diverged_at_s=diverged_at,
+        condition=condition,
+        trial=trial,
+        seed=seed,
+        wall_s=time.perf_counter() - t_wall,
+        sim_s=n_ticks / FS,
+        calib_r2_torque=cal.r2_torque.tolist(),
+        calib_adj_r2_torque=cal.adj_r2_torque.tolist(),
+        calib_r2_force_z=cal.r2_force_z,
+        calib_rmse_force_z=cal.rmse_force_z,
+        learner_w=None if learner is None else learner.W.tolist(),
+    )
+    if keep_log:
+        out["log"] = {c: log[:, i].tolist() for i, c in enumerate(cols)}
+    return out
+
+
+SUMMARY_KEYS = (
+    "rms_error_m",
+    "final_error_m",
+    "rms_error_last_m",
+    "person_mean_force_n",
+    "person_effort",
+    "force_rmse_n",
+    "force_r2",
+    "input_rmse_n",
+    "input_rmse_last_n",
+    "reward_total",
+)
+
+
+def summarise(log: np.ndarray, cols: list[str], targets: np.ndarray, cfg: SessionConfig) -> dict:
+    """Metrics of one session (definitions in docs/cooperative_holding.md)."""
+    c = {name: i for i, name in enumerate(cols)}
+    t = log[:, c["t"]]
+    seg_n = int(round(cfg.segment_s * FS))
+    err = log[:, c["z_load"]] - log[:, c["z_des"]]
+    ev = t >= cfg.segment_s  # the first segment is the start-up
+    last = t >= (cfg.n_segments - max(1, cfg.n_segments // 3)) * cfg.segment_s
+    f_true, f_est, f_inp = log[:, c["f_true"]], log[:, c["f_est"]], log[:, c["f_inp"]]
+    rows = []
+    for s in range(cfg.n_segments):
+        sl = slice(s * seg_n, (s + 1) * seg_n)
+        rows.append(
+            {
+                "segment": s,
+                "reward": float(np.sum(log[sl, c["reward"]])),
+                "rms_error_m": float(np.sqrt(np.mean(err[sl] ** 2))),
+                "final_error_m": float(abs(log[sl, c["z_load"]][-1] - targets[s + 1])),
+                "force_rmse_n": float(np.sqrt(np.mean((f_est[sl] - f_true[sl]) ** 2))),
+                "effort": float(np.mean(log[sl, c["effort"]])),
+            }
+        )
+    fe = [r["final_error_m"] for r in rows[1:]]
+    return {
+        "rms_error_m": float(np.sqrt(np.mean(err[ev] ** 2))),
+        "final_error_m": float(np.mean(fe)),
+        "rms_error_last_m": float(np.sqrt(np.mean(err[last] ** 2))),
+        "person_mean_force_n": float(np.mean(f_true[ev])),
+        "person_effort": float(np.mean(log[ev, c["effort"]])),
+        "force_rmse_n": float(np.sqrt(np.mean((f_est[ev] - f_true[ev]) ** 2))),
+        "force_r2": float(r2_score(f_true[ev], f_est[ev])),
+        "input_rmse_n": float(np.sqrt(np.mean((f_inp[ev] - f_true[ev]) ** 2))),
+        "input_rmse_last_n": float(np.sqrt(np.mean((f_inp[last] - f_true[last]) ** 2))),
+        "reward_total": float(np.sum(log[ev, c["reward"]])),
+        "segments": rows,
+    }

@@ -1,0 +1,287 @@
+"""The cooperative-holding study (issue 11): conditions x seeded trials, statistics, outputs.
+
+``run_study(cfg, out_dir)`` runs every condition of :data:`experiments.coop.sim.CONDITIONS`
+over ``cfg.trials`` seeded trials (trial ``i``: same person, calibration, drift and noise under
+every condition), in spawned worker processes, and writes ``results.json``, CSV tables and
+figures (docs/cooperative_holding.md describes them).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from experiments.common import mean_interval
+from experiments.coop.sim import CONDITION_LABELS, CONDITIONS, SessionConfig, run_session
+
+#: Per-trial metrics summarised with a 95 % interval over trials.
+METRICS = (
+    "rms_error_m",
+    "rms_error_last_m",
+    "final_error_m",
+    "person_mean_force_n",
+    "person_effort",
+    "force_rmse_n",
+    "force_r2",
+    "input_rmse_n",
+    "input_rmse_last_n",
+    "reward_total",
+)
+
+
+@dataclass
+class StudyConfig:
+    """What to run. ``quick``: 4 trials of 14 segments (the test-suite size)."""
+
+    seed: int = 1
+    trials: int = 10
+    n_segments: int = 20
+    jobs: int = 0
+    variant: str = "delay"
+    figures: bool = True
+    conditions: tuple[str, ...] = CONDITIONS
+
+    @classmethod
+    def make(
+        cls, *, quick: bool = False, trials: int | None = None, seed: int | None = None, **kw
+    ) -> StudyConfig:
+        cfg = cls(**kw)
+        if quick:
+            cfg.trials, cfg.n_segments = 4, 14
+        if trials is not None:
+            cfg.trials = int(trials)
+        if seed is not None:
+            cfg.seed = int(seed)
+        if cfg.trials < 2:
+            raise ValueError(f"trials must be >= 2 (an interval needs two), got {cfg.trials}")
+        bad = [c for c in cfg.conditions if c not in CONDITIONS]
+        if bad:
+            raise ValueError(f"unknown condition(s) {bad}; valid: {CONDITIONS}")
+        return cfg
+
+    def session(self) -> SessionConfig:
+        return SessionConfig(n_segments=self.n_segments, variant=self.variant)
+
+
+def _job(args: tuple) -> dict:
+    condition, trial, seed, scfg, keep = args
+    return run_session(condition, trial, seed, scfg, keep_log=keep)
+
+
+def _n_jobs(cfg: StudyConfig) -> int:
+    if cfg.jobs and cfg.jobs > 0:
+        return int(cfg.jobs)
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def run_jobs(cfg: StudyConfig, log=print) -> list[dict]:
+    """Every (condition, trial) session; logs kept for trial 0."""
+    scfg = cfg.session()
+    jobs = [(c, i, cfg.seed, scfg, i == 0) for i in range(cfg.trials) for c in cfg.conditions]
+    n = _n_jobs(cfg)
+    t0 = time.perf_counter()
+    out = []
+    if n <= 1:
+        for j in jobs:
+            out.append(_job(j))
+            _report(out[-1], len(out), len(jobs), t0, log)
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as ex:
+        for r in ex.map(_job, jobs):
+            out.append(r)
+            _report(r, len(out), len(jobs), t0, log)
+    return out
+
+
+def _report(r: dict, done: int, total: int, t0: float, log) -> None:
+    log(
+        f"[coop] trial {r['trial']:>2} {r['condition']:>13}: height RMS "
+        f"{100 * r['rms_error_m']:5.2f} cm, force RMSE {r['force_rmse_n']:5.2f} N "
+        f"({done}/{total}, {time.perf_counter() - t0:5.1f} s)"
+    )
+
+
+def _interval(x) -> dict:
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"mean": None, "lo": None, "hi": None, "n": 0}
+    m, lo, hi = mean_interval(x)
+    return {"mean": m, "lo": lo, "hi": hi, "n": int(x.size)}
+
+
+def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
+    """Per-condition intervals, learning curves and the paired drift/recovery comparison."""
+    by = {
+        c: sorted((r for r in runs if r["condition"] == c), key=lambda r: r["trial"])
+        for c in cfg.conditions
+    }
+    conds = {}
+    for c, rs in by.items():
+        ok = [r for r in rs if not r.get("diverged")]
+        conds[c] = {
+            "label": CONDITION_LABELS[c],
+            "trials": len(rs),
+            "diverged": len(rs) - len(ok),
+            "metrics": {m: _interval([r[m] for r in ok]) for m in METRICS},
+            "rows": [{k: v for k, v in r.items() if k not in ("segments", "log")} for r in rs],
+            "learning_curve": [
+                {
+                    "segment": s,
+                    "reward": _interval([r["segments"][s]["reward"] for r in ok]),
+                    "final_error_m": _interval([r["segments"][s]["final_error_m"] for r in ok]),
+                    "rms_error_m": _interval([r["segments"][s]["rms_error_m"] for r in ok]),
+                    "force_rmse_n": _interval([r["segments"][s]["force_rmse_n"] for r in ok]),
+                }
+                for s in range(cfg.n_segments)
+            ],
+        }
+    comp = {}
+    if all(c in by for c in ("fixed", "drift", "drift+gpomdp")):
+        for metric in ("rms_error_last_m", "input_rmse_last_n", "rms_error_m"):
+            pairs = [
+                (a[metric], b[metric], g[metric])
+                for a, b, g in zip(by["fixed"], by["drift"], by["drift+gpomdp"], strict=True)
+                if not (a.get("diverged") or b.get("diverged") or g.get("diverged"))
+            ]
+            p = np.array(pairs)
+            if p.shape[0] < 2:
+                continue
+            loss = p[:, 1] - p[:, 0]
+            gain = p[:, 1] - p[:, 2]
+            comp[metric] = {
+                "drift_minus_fixed": _interval(loss),
+                "drift_minus_gpomdp": _interval(gain),
+                "recovered_fraction": float(gain.mean() / loss.mean()) if loss.mean() else None,
+            }
+    return {"conditions": conds, "comparison": comp}
+
+
+def write_csv(results: dict, out: Path) -> list[Path]:
+    """conditions.csv (metric intervals), trials.csv (per trial), learning_curve.csv."""
+    paths = []
+    p = out / "conditions.csv"
+    with p.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["condition", "metric", "mean", "ci95_lo", "ci95_hi", "n"])
+        for c, d in results["conditions"].items():
+            for m, iv in d["metrics"].items():
+                w.writerow([c, m, iv["mean"], iv["lo"], iv["hi"], iv["n"]])
+    paths.append(p)
+    p = out / "trials.csv"
+    with p.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["condition", "trial", "diverged", *METRICS, "calib_r2_force_z", "wall_s"])
+        for c, d in results["conditions"].items():
+            for r in d["rows"]:
+                w.writerow(
+                    [c, r["trial"], bool(r.get("diverged"))]
+                    + [r[m] for m in METRICS]
+                    + [r["calib_r2_force_z"], r["wall_s"]]
+                )
+    paths.append(p)
+    p = out / "learning_curve.csv"
+    with p.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["condition", "segment", "quantity", "mean", "ci95_lo", "ci95_hi"])
+        for c, d in results["conditions"].items():
+            for row in d["learning_curve"]:
+                for q in ("reward", "final_error_m", "rms_error_m", "force_rmse_n"):
+                    iv = row[q]
+                    w.writerow([c, row["segment"], q, iv["mean"], iv["lo"], iv["hi"]])
+    paths.append(p)
+    return paths
+
+
+def format_tables(results: dict) -> str:
+    """Plain-text table of the per-condition intervals and the paired comparison."""
+    cols = [
+        ("rms_error_m", "height RMS cm", 100.0),
+        ("rms_error_last_m", "last-third cm", 100.0),
+        ("final_error_m", "final err cm", 100.0),
+        ("person_mean_force_n", "person F N", 1.0),
+        ("person_effort", "effort sum a^2", 1.0),
+        ("force_rmse_n", "f_est RMSE N", 1.0),
+        ("force_r2", "f_est R2", 1.0),
+    ]
+    lines = ["condition                         " + " | ".join(f"{h:>22}" for _, h, _ in cols)]
+    for _c, d in results["conditions"].items():
+        cells = []
+        for m, _, s in cols:
+            iv = d["metrics"][m]
+            if iv["mean"] is None:
+                cells.append(f"{'-':>22}")
+            else:
+                cells.append(f"{s * iv['mean']:7.3f} [{s * iv['lo']:6.3f},{s * iv['hi']:6.3f}]")
+        lines.append(f"{d['label']:<33} " + " | ".join(cells))
+    for metric, d in results["comparison"].items():
+        a, b = d["drift_minus_fixed"], d["drift_minus_gpomdp"]
+        frac = d["recovered_fraction"]
+        lines.append(
+            f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}]; "
+            f"drift - gpomdp {b['mean']:.4f} [{b['lo']:.4f}, {b['hi']:.4f}]; recovered "
+            f"{'-' if frac is None else f'{100 * frac:.0f} %'}"
+        )
+    return "\n".join(lines)
+
+
+def _jsonable(x):
+    """NaN/inf become null (strict JSON); numpy scalars become Python numbers."""
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x
+
+
+def run_study(cfg: StudyConfig, out_dir, log=print) -> dict:
+    """Run, summarise and write everything; returns the results dictionary."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    runs = run_jobs(cfg, log)
+    t_run = time.perf_counter() - t0
+    results = summarise_study(cfg, runs)
+    results["config"] = {
+        "seed": cfg.seed,
+        "trials": cfg.trials,
+        "n_segments": cfg.n_segments,
+        "variant": cfg.variant,
+        "conditions": list(cfg.conditions),
+        "session": cfg.session().to_dict(),
+        "jobs": _n_jobs(cfg),
+    }
+    sim_s = sum(r["sim_s"] for r in runs)
+    results["timings"] = {
+        "runs_s": t_run,
+        "simulated_s": sim_s,
+        "session_wall_s": sum(r["wall_s"] for r in runs),
+        "realtime_factor_per_process": sim_s / max(1e-9, sum(r["wall_s"] for r in runs)),
+    }
+    logs = {r["condition"]: r["log"] for r in runs if "log" in r}
+    figs = []
+    if cfg.figures:
+        from experiments.coop import figures
+
+        figs = figures.make_all(results, logs, cfg.session(), out, log)
+    results["figures"] = [str(p) for p in figs]
+    results["timings"]["total_s"] = time.perf_counter() - t0
+    write_csv(results, out)
+    with (out / "results.json").open("w") as f:
+        json.dump(_jsonable(results), f, indent=1)
+    return results

@@ -1,0 +1,69 @@
+"""Cooperative holding with virtual force sensing (seed 002).
+
+``python -m experiments.cooperative_holding [--quick] [--out DIR] [--seed N] [--trials N]``
+
+The Panda and a simulated person carry a 2 kg load; the robot feels the person only through
+sEMG (tapped-delay estimator fitted in a calibration phase), moves under the seed's admittance
+law, and - under drift of the sEMG - adapts on line by GPOMDP (:mod:`experiments.coop`,
+docs/cooperative_holding.md). Five conditions over seeded trials; writes results.json, CSV
+tables and figures.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    from experiments.coop.study import StudyConfig, format_tables, run_study
+
+    ap = argparse.ArgumentParser(
+        prog="python -m experiments.cooperative_holding",
+        description="Seed 002's cooperative holding, simulated: oracle, fixed estimator, "
+        "fixed estimator under sEMG drift, estimator + GPOMDP under drift, no estimator; "
+        "seeded trials, 95 %% intervals, results.json, CSV tables and figures.",
+    )
+    ap.add_argument("--task", choices=("1d", "3d"), default="1d", help="1d (section 3.3)")
+    ap.add_argument("--out", default="results/cooperative", help="output folder")
+    ap.add_argument("--seed", type=int, default=None, help="study seed (default 1)")
+    ap.add_argument("--trials", type=int, default=None, help="trials per condition (10)")
+    ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
+    ap.add_argument("--quick", action="store_true", help="4 trials of 14 segments")
+    ap.add_argument(
+        "--variant",
+        choices=("delay", "activation"),
+        default="delay",
+        help="estimator and learner state: 30-tap delay line (sec. 4.3) or the activation "
+        "filter (sec. 4.4)",
+    )
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    args = ap.parse_args(argv)
+    if args.task == "3d":
+        ap.error(
+            "--task 3d (the seed's section 4.3 reaching task) is not implemented yet; "
+            "see docs/cooperative_holding.md, 'What is missing'"
+        )
+    try:
+        cfg = StudyConfig.make(
+            quick=args.quick,
+            trials=args.trials,
+            seed=args.seed,
+            jobs=args.jobs,
+            variant=args.variant,
+            figures=not args.no_figures,
+        )
+    except ValueError as exc:
+        ap.error(str(exc))
+    results = run_study(cfg, args.out)
+    print()
+    print(format_tables(results))
+    print()
+    print(f"wrote {Path(args.out) / 'results.json'} ({results['timings']['total_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
