@@ -24,7 +24,7 @@ from hsmmgmr._validate import (
     int_at_least,
     positive,
 )
-from hsmmgmr.emg.calibration import EnvelopeCalibration
+from hsmmgmr.emg.calibration import Calibration, EnvelopeCalibration
 from hsmmgmr.emg.cocontraction import (
     CocontractionStream,
     c_of_p,
@@ -159,12 +159,16 @@ class StiffnessMapper:
             self.k_hand_unit_ = float(self.hand_scale) * kc0 / (float(np.trace(kc0)) / 3.0)
 
     # -- the chain from p on ------------------------------------------------------------------
+    def _robot_gain(self, c: ArrayLike) -> FloatArray:
+        """``gamma c(p)``: ``K_r = gamma K_c`` of eq. (10) with ``K_c = c(p) K_unit``."""
+        return np.asarray(self.gamma * c)
+
     def robot_endpoint_stiffness(self, p: ArrayLike) -> FloatArray:
         """``K_r = gamma c(p) K_unit``, shape (T, 3, 3), N/m (``K_unit``: see the class notes)."""
         c = stiffness_factor(p, self.gamma1, self.gamma2)
         if c.ndim != 1:
             raise ValueError(f"p must be 1-D (T,), got shape {c.shape}")
-        return self.gamma * c[:, None, None] * self.k_hand_unit_
+        return self._robot_gain(c)[:, None, None] * self.k_hand_unit_
 
     def from_cocontraction(self, p: ArrayLike, jacobians: ArrayLike) -> FloatArray:
         """Joint stiffness from a co-contraction index and robot Jacobians.
@@ -210,7 +214,7 @@ class StiffnessMapper:
         every control tick).
         """
         d = joint_stiffness_diag(self.k_hand_unit_, jac_t)
-        k = np.asarray(self.gamma * c)[..., None] * d
+        k = self._robot_gain(c)[..., None] * d
         return clamp_joints(k, self.limits_.k_min, self.limits_.k_max)
 
     # -- from raw EMG -------------------------------------------------------------------------
@@ -236,10 +240,11 @@ class StiffnessMapper:
                 "emg_time must be uniformly sampled (within 5 % of the mean step); "
                 "resample the EMG first"
             )
+        normalise = _normaliser(calibration, self.envelope_kind, fs)
         env = np.asarray(envelope(x, fs, kind=self.envelope_kind, causal=True), dtype=np.float64)
         # below-rest values (noise after baseline subtraction) are set to rest: eq. (8) sums
         # activation levels, and a negative p would push c(p) below its rest value of 1
-        env_n = np.maximum(_normalise(env, calibration, self.envelope_kind, fs), 0.0)
+        env_n = np.maximum(normalise(env), 0.0)
         return cocontraction_index(env_n[:, 0], env_n[:, 1], window=self.window)
 
     def joint_stiffness_at(self, p: float, jacobian: ArrayLike) -> FloatArray:
@@ -370,7 +375,7 @@ class StiffnessStream:
     :meth:`StiffnessMapper.cocontraction_from_emg` on the whole signal (to rounding).
 
     A calibration is required: the batch default (self-calibration from the whole recording)
-    needs the future.
+    needs the future. It is checked when the stream is built (envelope kind, rate, levels).
     """
 
     def __init__(self, mapper: StiffnessMapper, fs: float, calibration: CalibrationLike) -> None:
@@ -382,6 +387,7 @@ class StiffnessStream:
         self.mapper = mapper
         self.fs = check_fs(fs)
         self.calibration = calibration
+        self._normalise = _normaliser(calibration, mapper.envelope_kind, self.fs)
         self._env = Envelope(kind=mapper.envelope_kind, fs=self.fs, n_channels=2)
         self._p = CocontractionStream(mapper.window)
         self.p_ = 0.0
@@ -399,9 +405,7 @@ class StiffnessStream:
             raise ValueError(f"chunk must be (n, 2) [agonist, antagonist], got {x.shape}")
         x = finite_2d(x, "chunk")[0]
         env = np.asarray(self._env.process(x), dtype=np.float64)
-        env_n = np.maximum(
-            _normalise(env, self.calibration, self.mapper.envelope_kind, self.fs), 0.0
-        )
+        env_n = np.maximum(self._normalise(env), 0.0)
         p = self._p.process(env_n[:, 0], env_n[:, 1])
         if p.size:
             self.p_ = float(p[-1])
@@ -416,14 +420,32 @@ class StiffnessStream:
         return self.mapper.joint_stiffness_at(pv, jac)
 
 
-def _normalise(
-    env: FloatArray, calibration: CalibrationLike, envelope_kind: str, fs: float
-) -> FloatArray:
-    """Rest/MVC normalisation of a (Te, 2) envelope; see StiffnessMapper.from_emg."""
+def _span(rest: FloatArray, mvc: FloatArray) -> FloatArray:
+    span = mvc - rest
+    if not np.all(np.isfinite(span)) or np.any(span <= 0):
+        raise ValueError(
+            f"calibration needs mvc > rest per channel, got rest={rest}, mvc={mvc}; "
+            "a flat (dead) channel cannot be normalised"
+        )
+    return span
+
+
+def _normaliser(
+    calibration: CalibrationLike, envelope_kind: str, fs: float
+) -> Callable[[FloatArray], FloatArray]:
+    """Rest/MVC normalisation of a (Te, 2) envelope (see StiffnessMapper.from_emg).
+
+    The calibration is checked here, once: a stream then pays no type test per chunk (a
+    runtime protocol check costs tens of microseconds).
+    """
     if calibration is None:
-        rest = np.percentile(env, 5.0, axis=0)
-        mvc = env.max(axis=0)
-    elif isinstance(calibration, EnvelopeCalibration):
+
+        def self_calibrated(env: FloatArray) -> FloatArray:
+            rest = np.percentile(env, 5.0, axis=0)
+            return (env - rest) / _span(rest, env.max(axis=0))
+
+        return self_calibrated
+    if isinstance(calibration, (Calibration, EnvelopeCalibration)):
         kind = calibration.envelope_kind
         if kind is not None and kind != envelope_kind:
             raise ValueError(
@@ -435,24 +457,21 @@ def _normalise(
             raise ValueError(
                 f"calibration was recorded at {cal_fs} Hz but the EMG is at {fs:.6g} Hz"
             )
-        out = np.asarray(calibration.apply(env), dtype=np.float64)
-        if out.shape != env.shape or not np.all(np.isfinite(out)):
-            raise ValueError("calibration returned a non-finite or mis-shaped envelope")
-        return out
-    else:
-        try:
-            rest, mvc = (np.asarray(v, dtype=np.float64) for v in calibration)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                "calibration must be None, a Calibration (apply(), envelope_kind, fs) or a "
-                "(rest, mvc) tuple"
-            ) from exc
-        rest = np.broadcast_to(rest, (2,))
-        mvc = np.broadcast_to(mvc, (2,))
-    span = mvc - rest
-    if not np.all(np.isfinite(span)) or np.any(span <= 0):
+
+        def applied(env: FloatArray) -> FloatArray:
+            out = np.asarray(calibration.apply(env), dtype=np.float64)
+            if out.shape != env.shape or not np.all(np.isfinite(out)):
+                raise ValueError("calibration returned a non-finite or mis-shaped envelope")
+            return out
+
+        return applied
+    try:
+        rest, mvc = (np.asarray(v, dtype=np.float64) for v in calibration)
+    except (TypeError, ValueError) as exc:
         raise ValueError(
-            f"calibration needs mvc > rest per channel, got rest={rest}, mvc={mvc}; "
-            "a flat (dead) channel cannot be normalised"
-        )
-    return (env - rest) / span
+            "calibration must be None, a Calibration (apply(), envelope_kind, fs) or a "
+            "(rest, mvc) tuple"
+        ) from exc
+    rest = np.broadcast_to(rest, (2,))
+    span = _span(rest, np.broadcast_to(mvc, (2,)))
+    return lambda env: (env - rest) / span
