@@ -1,8 +1,10 @@
 """Models: explicit-duration HSMM (+ online filter, GMR), GMM baseline, Gaussian conditioning."""
 
+from hsmmgmr.exceptions import ConvergenceWarning, NotFittedError
+from hsmmgmr.models._viterbi import Segmentation
 from hsmmgmr.models.gmm import GMM
-from hsmmgmr.models.hsmm import (
-    HSMM,
+from hsmmgmr.models.hsmm import HSMM
+from hsmmgmr.models.online import (
     FilterLostError,
     HSMMFilter,
     OnlineRegressor,
@@ -12,10 +14,13 @@ from hsmmgmr.models.params import HSMMParams
 
 __all__ = [
     "HSMM",
+    "ConvergenceWarning",
     "FilterLostError",
     "HSMMParams",
     "HSMMFilter",
+    "NotFittedError",
     "OnlineRegressor",
     "OnlineRegressorGroup",
     "GMM",
+    "Segmentation",
 ]

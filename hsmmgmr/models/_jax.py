@@ -17,8 +17,13 @@ import contextlib
 import jax
 
 
-def x64():
-    """Context manager enabling float64 in JAX for the enclosed block only (thread-local)."""
+def x64() -> contextlib.AbstractContextManager:
+    """Context manager enabling float64 in JAX for the enclosed block only (thread-local).
+
+    Returns
+    -------
+    A context manager (JAX's ``enable_x64(True)``; a no-op one on a JAX without it).
+    """
     ctx = getattr(jax, "enable_x64", None)
     if ctx is not None and callable(ctx):
         try:

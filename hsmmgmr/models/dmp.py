@@ -50,6 +50,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from hsmmgmr._validate import positive, vector
+from hsmmgmr.exceptions import NotFittedError
 
 __all__ = [
     "DMP",
@@ -277,7 +281,9 @@ def integrate(
     return out
 
 
-def _check_times(t, name: str) -> np.ndarray:
+def _check_times(t: ArrayLike, name: str) -> np.ndarray:
+    # Not _validate.finite_1d: these messages ("a 1-D array of times in seconds", "at least 2
+    # times", "contains NaN or inf at index i") are the DMP's documented wording.
     t = np.asarray(t, dtype=np.float64)
     if t.ndim != 1:
         raise ValueError(f"{name} must be a 1-D array of times in seconds; got shape {t.shape}")
@@ -287,13 +293,6 @@ def _check_times(t, name: str) -> np.ndarray:
         i = int(np.flatnonzero(~np.isfinite(t))[0])
         raise ValueError(f"{name} contains NaN or inf at index {i}")
     return t
-
-
-def _check_positive(value, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
 
 
 class DMP:
@@ -329,6 +328,14 @@ class DMP:
     tau_ : float, demonstrated execution time ``t[-1] - t[0]`` in seconds.
     t_ : (T,) demonstration times shifted to start at 0.
     alpha_z_, beta_ : resolved constants.
+    n_iter_ : int, 1 after fit: the weights are one closed-form ridge solve (no iterations).
+    converged_ : bool, True after fit (the solve is exact), for the estimator contract shared
+        with :class:`hsmmgmr.models.HSMM` and :class:`hsmmgmr.models.GMM`.
+
+    Raises
+    ------
+    hsmmgmr.exceptions.NotFittedError
+        From :meth:`rollout` before :meth:`fit`.
     """
 
     def __init__(
@@ -345,21 +352,21 @@ class DMP:
         if not isinstance(n_basis, (int, np.integer)) or n_basis < 2:
             raise ValueError(f"n_basis must be an integer >= 2, got {n_basis!r}")
         self.n_basis = int(n_basis)
-        self.alpha = _check_positive(alpha, "alpha")
-        self.beta = None if beta is None else _check_positive(beta, "beta")
-        self.alpha_z = None if alpha_z is None else _check_positive(alpha_z, "alpha_z")
+        self.alpha = positive(alpha, "alpha")
+        self.beta = None if beta is None else positive(beta, "beta")
+        self.alpha_z = None if alpha_z is None else positive(alpha_z, "alpha_z")
         r = float(ridge)
         if not np.isfinite(r) or r < 0.0:
             raise ValueError(f"ridge must be finite and >= 0, got {ridge!r}")
         self.ridge = r
-        self.int_dt = _check_positive(int_dt, "int_dt")
+        self.int_dt = positive(int_dt, "int_dt")
         if integrator not in ("euler", "rk4"):
             raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
         self.integrator = integrator
         self.beta_ = self.alpha / 4.0 if beta is None else self.beta
         self.alpha_z_ = -math.log(GOAL_PHASE) if alpha_z is None else self.alpha_z
 
-    def fit(self, t, y) -> DMP:
+    def fit(self, t: ArrayLike, y: ArrayLike) -> DMP:
         """Learn the forcing weights from one demonstration.
 
         Parameters
@@ -397,15 +404,21 @@ class DMP:
         self.tau_ = tau
         self.t_ = t0
         self.n_dims_ = y.shape[1]
+        self.n_iter_ = 1
+        self.converged_ = True
         return self
 
-    def _vec(self, v, name: str) -> np.ndarray:
-        v = np.atleast_1d(np.asarray(v, dtype=np.float64))
-        if v.shape != (self.n_dims_,) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} must be {self.n_dims_} finite values; got {v!r}")
-        return v
+    def _vec(self, v: ArrayLike, name: str) -> np.ndarray:
+        # a scalar is a 1-D profile's position
+        return vector(name, np.atleast_1d(np.asarray(v, dtype=np.float64)), self.n_dims_)
 
-    def rollout(self, t=None, y0=None, goal=None, tau=None) -> np.ndarray:
+    def rollout(
+        self,
+        t: ArrayLike | None = None,
+        y0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+    ) -> np.ndarray:
         """Integrate the learned DMP open loop, **starting at rest** at ``y0``.
 
         Parameters
@@ -422,8 +435,8 @@ class DMP:
         (T, D) positions; row 0 equals ``y0``.
         """
         if not hasattr(self, "weights_"):
-            raise ValueError("this DMP is not fitted yet; call fit(t, y) first")
-        tau_v = self.tau_ if tau is None else _check_positive(tau, "tau")
+            raise NotFittedError("this DMP is not fitted yet; call fit(t, y) first")
+        tau_v = self.tau_ if tau is None else positive(tau, "tau")
         if t is None:
             t = self.t_ * (tau_v / self.tau_)
         else:

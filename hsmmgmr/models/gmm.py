@@ -10,10 +10,12 @@ marginal,
 and the regression itself done by :func:`hsmmgmr.models.gmr.mixture_regression` (paper
 eqs. 20-21), the same code the HSMM uses.
 
-The maths lives in small pure functions (:func:`log_gaussian`, :func:`e_step`,
-:func:`m_step`, :func:`kmeans_pp_init`, :func:`time_bins_init`, :func:`fit_em`); :class:`GMM`
-is a thin scikit-learn style wrapper (settings in ``__init__``, learned values with a trailing
-underscore).
+The maths lives in small pure functions (:func:`e_step`, :func:`m_step`,
+:func:`time_bins_init`, :func:`fit_em`; the log-Gaussian, the covariance ridge and k-means++ are
+shared with the HSMM in :mod:`hsmmgmr.models._gaussian` and re-exported here as
+:func:`log_gaussian`, :func:`regularisation`, :func:`kmeans_pp_init`); :class:`GMM` is a thin
+scikit-learn style wrapper (settings in ``__init__``, learned values with a trailing
+underscore, :class:`hsmmgmr.exceptions.NotFittedError` before ``fit``).
 
 Conventions
 -----------
@@ -30,6 +32,9 @@ Conventions
   ``log_likelihood_history_`` is the *mean* per-sample log-likelihood of the parameters
   *before* each M-step, so by the EM property it never decreases (up to the effect of the
   regularisation term, which is a tiny MAP-like prior).
+* Convergence: the relative change of the log-likelihood between two iterations is at most
+  ``tol`` (the HSMM's rule, :mod:`hsmmgmr.models._em`); otherwise EM stops at ``n_iter`` and
+  warns :class:`hsmmgmr.exceptions.ConvergenceWarning`.
 """
 
 from __future__ import annotations
@@ -37,9 +42,18 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
+from numpy.typing import ArrayLike
 from scipy.special import logsumexp
 
+from hsmmgmr.exceptions import NotFittedError
+from hsmmgmr.models._em import (
+    EMMonitor,
+    Progress,
+    check_n_iter_tol,
+    check_progress,
+    converged,
+)
+from hsmmgmr.models._gaussian import kmeans_pp_labels, log_gaussian, ridge, training_ridge
 from hsmmgmr.models.gmr import _as_dims, conditional_factors, mixture_regression
 
 __all__ = [
@@ -53,8 +67,6 @@ __all__ = [
     "regularisation",
     "time_bins_init",
 ]
-
-_LOG_2PI = np.log(2.0 * np.pi)
 
 
 class GMMParams(NamedTuple):
@@ -77,39 +89,6 @@ class GMMParams(NamedTuple):
 # --------------------------------------------------------------------------------------------
 
 
-def log_gaussian(X: np.ndarray, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
-    """Log-density of every sample under every Gaussian component.
-
-    Parameters
-    ----------
-    X : (N, D) samples.
-    means : (K, D) component means.
-    covs : (K, D, D) SPD covariances.
-
-    Returns
-    -------
-    (N, K) array of ``log N(x_n; mu_k, Sigma_k)``.
-
-    Raises
-    ------
-    ValueError
-        If a covariance is not positive definite (Cholesky fails).
-    """
-    X = np.asarray(X, dtype=np.float64)
-    K, D = means.shape
-    out = np.empty((X.shape[0], K))
-    for k in range(K):
-        try:
-            L = np.linalg.cholesky(covs[k])
-        except np.linalg.LinAlgError as exc:
-            raise ValueError(f"covs[{k}] is not positive definite; increase reg_covar") from exc
-        # Mahalanobis distance through a triangular solve: stable, no explicit inverse.
-        z = scipy.linalg.solve_triangular(L, (X - means[k]).T, lower=True)
-        log_det = 2.0 * np.sum(np.log(np.diag(L)))
-        out[:, k] = -0.5 * (D * _LOG_2PI + log_det + np.sum(z * z, axis=0))
-    return out
-
-
 def regularisation(X: np.ndarray, reg_covar: float) -> np.ndarray:
     """Diagonal ridge added to every covariance, relative to the per-column data variance.
 
@@ -121,12 +100,10 @@ def regularisation(X: np.ndarray, reg_covar: float) -> np.ndarray:
     Returns
     -------
     (D, D) diagonal matrix ``reg_covar * diag(v)`` with ``v_d = var(X[:, d])``; a column of
-    zero variance uses ``max(1, mean(v))`` instead so that the result is always SPD.
+    zero variance uses ``max(1, mean(v))`` instead so that the result is always SPD
+    (:func:`hsmmgmr.models._gaussian.ridge`, shared with the HSMM).
     """
-    var = np.var(X, axis=0)
-    fallback = max(1.0, float(np.mean(var)))
-    var = np.where(var > 0.0, var, fallback)
-    return np.diag(reg_covar * var)
+    return np.diag(ridge(X, reg_covar))
 
 
 def _log_joint(X: np.ndarray, params: GMMParams) -> np.ndarray:
@@ -204,43 +181,19 @@ def m_step(
 
 
 def kmeans_pp_init(X: np.ndarray, n_components: int, rng: np.random.Generator) -> np.ndarray:
-    """k-means++ seeding followed by a few Lloyd iterations; returns hard labels.
+    """k-means++ seeding followed by up to 20 Lloyd iterations; returns hard labels.
 
     Parameters
     ----------
-    X : (N, D) data.
+    X : (N, D) data (standardised per column inside).
     n_components : K.
     rng : random generator (the only source of randomness; same seed -> same labels).
 
     Returns
     -------
-    (N,) integer labels in ``0..K-1``.
+    (N,) integer labels in ``0..K-1`` (:func:`hsmmgmr.models._gaussian.kmeans_pp_labels`).
     """
-    N = X.shape[0]
-    # Standardise so that no column dominates the distances by its units.
-    scale = np.std(X, axis=0)
-    Z = (X - X.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
-    centres = np.empty((n_components, Z.shape[1]))
-    centres[0] = Z[rng.integers(N)]
-    d2 = np.sum((Z - centres[0]) ** 2, axis=1)
-    for k in range(1, n_components):
-        total = d2.sum()
-        # Duplicate points: all distances zero -> pick uniformly.
-        p = d2 / total if total > 0 else np.full(N, 1.0 / N)
-        centres[k] = Z[rng.choice(N, p=p)]
-        d2 = np.minimum(d2, np.sum((Z - centres[k]) ** 2, axis=1))
-    labels = np.zeros(N, dtype=np.int64)
-    for it in range(20):
-        dist = np.sum((Z[:, None, :] - centres[None]) ** 2, axis=2)
-        new = np.argmin(dist, axis=1)
-        if it > 0 and np.array_equal(new, labels):
-            break
-        labels = new
-        for k in range(n_components):
-            members = Z[labels == k]
-            if members.shape[0]:
-                centres[k] = members.mean(axis=0)
-    return labels
+    return kmeans_pp_labels(X, n_components, rng, max_iter=20)
 
 
 def time_bins_init(X: np.ndarray, n_components: int) -> np.ndarray:
@@ -281,6 +234,7 @@ def fit_em(
     reg: np.ndarray,
     n_iter: int,
     tol: float,
+    monitor: EMMonitor | None = None,
 ) -> tuple[GMMParams, list[float], bool]:
     """Run EM from given parameters.
 
@@ -289,27 +243,36 @@ def fit_em(
     X : (N, D) data.
     init : starting mixture.
     reg : (D, D) covariance ridge.
-    n_iter : maximum number of EM iterations.
-    tol : stop when the mean log-likelihood improves by less than ``tol`` (absolute, per
-        sample) between iterations.
+    n_iter : maximum number of EM iterations (E-steps).
+    tol : stop when the relative change of the log-likelihood between two iterations is at
+        most ``tol`` (:func:`hsmmgmr.models._em.converged`, the HSMM's rule; the relative
+        change of the mean per-sample log-likelihood is that of the total).
+    monitor : optional :class:`hsmmgmr.models._em.EMMonitor` that records the iterations
+        (progress display); it must have been made with the same ``tol``.
 
     Returns
     -------
-    params : fitted mixture (after the last M-step).
-    history : mean per-sample log-likelihood before each M-step (one per iteration).
+    params : fitted mixture (after the last M-step; EM stops before the M-step of the
+        iteration that converged).
+    history : mean per-sample log-likelihood before each M-step (one per iteration) [nats].
     converged : whether the tolerance was reached within ``n_iter`` iterations.
     """
     params = init
-    history: list[float] = []
-    converged = False
+    history: list[float] = [] if monitor is None else monitor.history
+    is_converged = False
     for _ in range(n_iter):
         log_resp, log_lik = e_step(X, params)
-        history.append(float(np.mean(log_lik)))
-        if len(history) > 1 and abs(history[-1] - history[-2]) < tol:
-            converged = True
+        ll = float(np.mean(log_lik))
+        if monitor is None:
+            history.append(ll)
+            done = converged(history, tol)
+        else:
+            done = monitor.record(ll)
+        if done:
+            is_converged = True
             break
         params = m_step(X, log_resp, reg, log_lik)
-    return params, history, converged
+    return params, list(history), is_converged
 
 
 # --------------------------------------------------------------------------------------------
@@ -317,7 +280,7 @@ def fit_em(
 # --------------------------------------------------------------------------------------------
 
 
-def _check_X(X, name: str = "X", n_features: int | None = None) -> np.ndarray:
+def _check_X(X: ArrayLike, name: str = "X", n_features: int | None = None) -> np.ndarray:
     X = np.asarray(X, dtype=np.float64)
     if X.ndim != 2:
         raise ValueError(f"{name} must be a 2-D array (N, D); got shape {X.shape}")
@@ -347,12 +310,18 @@ class GMM:
     n_iter : int
         Maximum number of EM iterations (>= 1).
     tol : float
-        Convergence threshold on the mean per-sample log-likelihood (>= 0).
+        Convergence threshold on the relative change of the log-likelihood between two
+        iterations (>= 0; the rule of :class:`hsmmgmr.models.HSMM`).
     init : {"kmeans", "time"}
         ``"kmeans"``: k-means++ seeding + Lloyd iterations on standardised data.
         ``"time"``: equal-width bins of column 0 (time-driven GMR).
     seed : int
         Seed of the random generator used by ``"kmeans"`` (deterministic).
+    verbose : bool
+        Show EM progress (iteration, log-likelihood, relative change): a tqdm bar when stderr
+        is a terminal, one summary line otherwise. Silent by default.
+    progress : {"auto", "bar", "line"} or callable
+        How ``verbose`` shows it; a callable receives the summary line.
 
     Attributes
     ----------
@@ -361,8 +330,15 @@ class GMM:
     covs_ : (K, D, D) covariances.
     params_ : GMMParams of the three above.
     log_likelihood_history_ : list of float, mean per-sample log-likelihood per iteration.
-    converged_ : bool.
+    converged_ : bool, whether ``tol`` was reached (else a
+        :class:`hsmmgmr.exceptions.ConvergenceWarning` was issued).
+    n_iter_ : int, EM iterations run.
     n_features_ : int, D.
+
+    Raises
+    ------
+    hsmmgmr.exceptions.NotFittedError
+        From every prediction method before :meth:`fit`.
     """
 
     def __init__(
@@ -374,64 +350,83 @@ class GMM:
         tol: float = 1e-6,
         init: str = "kmeans",
         seed: int = 0,
+        verbose: bool = False,
+        progress: Progress = "auto",
     ) -> None:
         if not isinstance(n_components, (int, np.integer)) or n_components < 1:
             raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
         if not np.isfinite(reg_covar) or reg_covar < 0:
             raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
-        if not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
-            raise ValueError(f"n_iter must be a positive integer, got {n_iter!r}")
-        if not np.isfinite(tol) or tol < 0:
-            raise ValueError(f"tol must be finite and >= 0, got {tol!r}")
+        n_iter, tol = check_n_iter_tol(n_iter, tol)
         if init not in ("kmeans", "time"):
             raise ValueError(f"init must be 'kmeans' or 'time', got {init!r}")
         self.n_components = int(n_components)
         self.reg_covar = float(reg_covar)
-        self.n_iter = int(n_iter)
-        self.tol = float(tol)
+        self.n_iter = n_iter
+        self.tol = tol
         self.init = init
         self.seed = seed
+        self.verbose = bool(verbose)
+        self.progress = check_progress(progress)
 
     # ---------------------------------------------------------------------------------------
-    def fit(self, X) -> GMM:
+    def fit(
+        self,
+        X: ArrayLike,
+        n_iter: int | None = None,
+        tol: float | None = None,
+        verbose: bool | None = None,
+    ) -> GMM:
         """Fit the mixture by EM.
 
         Parameters
         ----------
         X : (N, D) array-like of float, N >= n_components.
+        n_iter, tol, verbose : override the settings of ``__init__`` for this call (None:
+            use them).
 
         Returns
         -------
         self
+
+        Warns
+        -----
+        hsmmgmr.exceptions.ConvergenceWarning
+            When EM stops at ``n_iter`` iterations before reaching ``tol``.
         """
         X = _check_X(X)
+        n_iter, tol = check_n_iter_tol(
+            self.n_iter if n_iter is None else n_iter, self.tol if tol is None else tol
+        )
         N, D = X.shape
         if N < self.n_components:
             raise ValueError(f"X has {N} samples, fewer than n_components={self.n_components}")
-        reg = regularisation(X, self.reg_covar)
-        if self.reg_covar == 0.0:
-            # Without a ridge, degenerate data would give singular covariances; keep a floor
-            # at float64 resolution so that Cholesky never fails.
-            reg = regularisation(X, 1e3 * np.finfo(np.float64).eps)
+        # Without a ridge, degenerate data would give singular covariances; training_ridge
+        # keeps a floor at float64 resolution so that Cholesky never fails.
+        reg = np.diag(training_ridge(X, self.reg_covar))
         if self.init == "time":
             labels = time_bins_init(X, self.n_components)
         else:
             labels = kmeans_pp_init(X, self.n_components, np.random.default_rng(self.seed))
         params0 = m_step(X, _labels_to_log_resp(labels, self.n_components), reg)
-        params, history, converged = fit_em(X, params0, reg, self.n_iter, self.tol)
+        verbose = self.verbose if verbose is None else bool(verbose)
+        monitor = EMMonitor(f"GMM K={self.n_components}", n_iter, tol, verbose, self.progress)
+        params, history, is_converged = fit_em(X, params0, reg, n_iter, tol, monitor)
+        monitor.finish(is_converged)
         self.params_ = params
         self.weights_, self.means_, self.covs_ = params
         self.log_likelihood_history_ = history
-        self.converged_ = converged
+        self.converged_ = is_converged
+        self.n_iter_ = len(history)
         self.n_features_ = D
         return self
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "params_"):
-            raise ValueError("this GMM is not fitted yet; call fit(X) first")
+            raise NotFittedError("this GMM is not fitted yet; call fit(X) first")
 
     # ---------------------------------------------------------------------------------------
-    def predict_proba(self, X) -> np.ndarray:
+    def predict_proba(self, X: ArrayLike) -> np.ndarray:
         """Responsibilities on all D columns.
 
         Parameters
@@ -447,18 +442,28 @@ class GMM:
         log_resp, _ = e_step(X, self.params_)
         return np.exp(log_resp)
 
-    def score(self, X) -> float:
-        """Mean per-sample log-likelihood of ``X`` (nats).
+    def score(self, X: ArrayLike) -> float:
+        """Mean per-sample log-likelihood of ``X``.
 
         Parameters
         ----------
         X : (N, D).
+
+        Returns
+        -------
+        float [nats per sample].
         """
         self._check_fitted()
         X = _check_X(X, n_features=self.n_features_)
         return float(np.mean(e_step(X, self.params_)[1]))
 
-    def predict(self, x, in_dims, out_dims, return_cov: bool = False):
+    def predict(
+        self,
+        x: ArrayLike,
+        in_dims: ArrayLike,
+        out_dims: ArrayLike,
+        return_cov: bool = False,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Standard GMR: E[y | x] with the weights from the input marginal.
 
         Parameters

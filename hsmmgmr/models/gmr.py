@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 
 class ConditionalFactors(NamedTuple):
@@ -39,7 +40,7 @@ class ConditionalFactors(NamedTuple):
     cond_cov: np.ndarray
 
 
-def _as_dims(dims, n_dims: int, name: str) -> np.ndarray:
+def _as_dims(dims: ArrayLike, n_dims: int, name: str) -> np.ndarray:
     idx = np.atleast_1d(np.asarray(dims))
     if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
         raise ValueError(
@@ -56,7 +57,7 @@ def _as_dims(dims, n_dims: int, name: str) -> np.ndarray:
 
 
 def conditional_factors(
-    means: np.ndarray, covs: np.ndarray, in_dims, out_dims
+    means: ArrayLike, covs: ArrayLike, in_dims: ArrayLike, out_dims: ArrayLike
 ) -> ConditionalFactors:
     """Precompute the Gaussian conditioning of every component.
 
@@ -137,7 +138,7 @@ def contracting_factors(factors: ConditionalFactors) -> ConditionalFactors:
 
 
 def gaussian_conditional(
-    mean: np.ndarray, cov: np.ndarray, in_dims, out_dims, x: np.ndarray
+    mean: ArrayLike, cov: ArrayLike, in_dims: ArrayLike, out_dims: ArrayLike, x: ArrayLike
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form conditional ``p(y | x)`` of one Gaussian.
 
@@ -156,8 +157,8 @@ def gaussian_conditional(
 
 
 def mixture_regression(
-    weights: np.ndarray,
-    x: np.ndarray,
+    weights: ArrayLike,
+    x: ArrayLike,
     factors: ConditionalFactors,
     return_cov: bool = False,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:

@@ -79,3 +79,59 @@ class HSMMStats(NamedTuple):
     w0: np.ndarray
     w1: np.ndarray
     w2: np.ndarray
+
+
+def check_params(params: HSMMParams) -> HSMMParams:
+    """Validated float64 copy of HSMM parameters.
+
+    Parameters
+    ----------
+    params : HSMMParams of array-likes.
+
+    Returns
+    -------
+    HSMMParams of new float64 arrays.
+
+    Raises
+    ------
+    ValueError
+        Naming the field: wrong shape, NaN/inf, not a probability vector, a non-zero diagonal
+        of ``trans``, ``dur_var <= 0`` or a covariance that is not positive definite.
+    """
+    try:
+        p = HSMMParams(*(np.array(a, dtype=np.float64) for a in params))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"params: expected HSMMParams of float arrays ({exc})") from None
+    K = p.init.shape[0] if p.init.ndim == 1 else -1
+    if K < 1:
+        raise ValueError(f"params.init must be (K,), got shape {p.init.shape}")
+    if p.means.ndim != 2 or p.means.shape[0] != K:
+        raise ValueError(f"params.means must be (K={K}, D), got {p.means.shape}")
+    D = p.means.shape[1]
+    shapes = {
+        "trans": (p.trans, (K, K)),
+        "dur_mean": (p.dur_mean, (K,)),
+        "dur_var": (p.dur_var, (K,)),
+        "covs": (p.covs, (K, D, D)),
+    }
+    for name, (a, shp) in shapes.items():
+        if a.shape != shp:
+            raise ValueError(f"params.{name} must have shape {shp}, got {a.shape}")
+    for name, a in zip(HSMMParams._fields, p, strict=True):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"params.{name} contains NaN/inf")
+    if np.any(p.init < 0) or abs(p.init.sum() - 1) > 1e-8:
+        raise ValueError("params.init must be a probability vector")
+    if K > 1:
+        if np.any(p.trans < 0) or np.any(np.abs(p.trans.sum(1) - 1) > 1e-8):
+            raise ValueError("params.trans rows must be probability vectors")
+        if np.any(np.diag(p.trans) != 0):
+            raise ValueError("params.trans must have a zero diagonal (explicit durations)")
+    if np.any(p.dur_var <= 0):
+        raise ValueError("params.dur_var must be > 0")
+    for k in range(K):
+        try:
+            np.linalg.cholesky(p.covs[k])
+        except np.linalg.LinAlgError:
+            raise ValueError(f"params.covs[{k}] is not symmetric positive definite") from None
+    return p
