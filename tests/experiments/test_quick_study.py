@@ -28,6 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 CONDITIONS = ("1", "const", "2a", "2b", "3", "4", "high", "3-hold")
 # settings and timings that may differ between two runs of the same study
 RUN_ONLY = {"timings", "figures"}
+# results.json holds 6 significant digits (experiments.report.SIGNIFICANT_DIGITS)
+REL = 1e-5
 
 
 def run_study(module: str, out: Path, *args: str) -> subprocess.CompletedProcess:
@@ -83,18 +85,19 @@ def check_consistency(out: Path, stdout: str) -> dict:
         per = c["per_trial"]
         n, s = len(per), sum(bool(t["success"]) for t in per)
         assert c["trials"] == n == res["settings"]["trials"] * len(res["settings"]["seeds"])
-        assert c["successes"] == s and c["success_rate"] == pytest.approx(s / n)
-        assert c["success_ci95"] == pytest.approx(list(wilson_interval(s, n)), rel=1e-5)
+        assert c["successes"] == s and c["success_rate"] == pytest.approx(s / n, rel=REL)
+        assert c["success_ci95"] == pytest.approx(list(wilson_interval(s, n)), rel=REL)
         # the printed row is this condition's, to the printed precision
         pn, rate, lo, hi = printed[name]
         assert pn == n and abs(rate - s / n) <= 0.005
         assert abs(lo - c["success_ci95"][0]) <= 0.005 and abs(hi - c["success_ci95"][1]) <= 0.005
         row = summary[name]
-        assert int(row["trials"]) == n and float(row["success_rate"]) == pytest.approx(s / n)
+        assert int(row["trials"]) == n
+        assert float(row["success_rate"]) == pytest.approx(s / n, rel=REL)
         # aggregates are the statistics of the per-trial values
         for key in ("rmse_position_m", "rmse_force_n", "peak_force_n", "max_excursion_m"):
-            assert c[key] == pytest.approx(np.mean([t[key] for t in per]), rel=1e-5), key
-        assert c["peak_force_max_n"] == pytest.approx(max(t["peak_force_n"] for t in per), rel=1e-5)
+            assert c[key] == pytest.approx(np.mean([t[key] for t in per]), rel=REL), key
+        assert c["peak_force_max_n"] == pytest.approx(max(t["peak_force_n"] for t in per), rel=REL)
         assert float(row["rmse_position_m"]) == pytest.approx(c["rmse_position_m"], rel=1e-12)
         # one CSV row per trial, with integer seed and trial columns
         rows = [r for r in trials if r["condition"] == name]
@@ -106,7 +109,7 @@ def check_consistency(out: Path, stdout: str) -> dict:
         a = [x[t["key"]] for x in conds[t["a"]]["per_trial"]]
         b = [x[t["key"]] for x in conds[t["b"]]["per_trial"]]
         n01, n10, p = mcnemar_exact(a, b)
-        assert (t["a_only"], t["b_only"]) == (n01, n10) and t["p"] == pytest.approx(p, rel=1e-5)
+        assert (t["a_only"], t["b_only"]) == (n01, n10) and t["p"] == pytest.approx(p, rel=REL)
     return res
 
 
@@ -116,9 +119,11 @@ def check_commanded_stiffness(res: dict) -> None:
     k_franka = float(np.mean(st["libfranka_k"]))
     for name, gain in (("1", 1), ("1x3", 3), ("1x10", 10), ("1-low", 1)):
         if name in conds:
-            assert conds[name]["mean_free_motion_stiffness"] == pytest.approx(gain * k_franka)
+            assert conds[name]["mean_free_motion_stiffness"] == pytest.approx(
+                gain * k_franka, rel=REL
+            )
     assert conds["high"]["mean_free_motion_stiffness"] == pytest.approx(
-        float(np.mean(st["high_stiffness"]))
+        float(np.mean(st["high_stiffness"])), rel=REL
     )
     for name in ("1", "const", "high"):
         assert conds[name]["scc"] is None  # constant stiffness: no rank correlation
