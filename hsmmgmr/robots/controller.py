@@ -319,7 +319,7 @@ class ImpedanceController:
         self._k_design: list[float] | None = None
         # The held law as one (n, 2n) gain matrix G = [diag(k) | D] applied to the stacked
         # error [q_cmd - q; dq_cmd - dq] (one matrix-vector product per tick).
-        self._G = np.zeros((n, 2 * n))
+        self._G: np.ndarray | None = None
         self._err = np.zeros(2 * n)
         self._err_q, self._err_dq = self._err[:n], self._err[n:]
         self._tau = np.zeros(n)
@@ -421,11 +421,14 @@ class ImpedanceController:
         ndarray, shape (7,)
             The torque command, N m, within ``+/- tau_max`` (``out`` if given).
         """
-        if self._k_design is None:
+        G = self._G
+        if G is None:
             raise ValueError("no damping design yet: call design(q, k, M) or tick(...) first")
-        np.subtract(q_cmd, q, out=self._err_q)
-        np.subtract(dq_cmd, dq, out=self._err_dq)
-        tau = self._G.dot(self._err, out=self._tau)
+        # Positional out= where numpy allows it: keyword parsing is a visible share of a
+        # 7-element ufunc call.
+        np.subtract(q_cmd, q, self._err_q)
+        np.subtract(dq_cmd, dq, self._err_dq)
+        tau = G.dot(self._err, self._tau)
         tau += h
         np.minimum(tau, self.tau_max, out=tau)
         if out is None:

@@ -23,6 +23,7 @@ above 10x the URDF limits) stops early: the log holds the samples before the div
 from __future__ import annotations
 
 import math
+import operator
 import warnings
 from collections.abc import Callable
 
@@ -217,12 +218,11 @@ _JOINT_FIELDS = ("q", "dq", "q_cmd", "dq_cmd", "k", "tau")
 class _LogBuffer:
     """Preallocated log arrays; a sample is written in two halves around ``mj_step2``.
 
-    The six (7,) joint quantities of a sample go into one (42,) row with one call.
+    The six (7,) joint quantities of a sample are rows of one (n, 6, 7) array.
     """
 
     def __init__(self, n: int) -> None:
         self.joint = np.zeros((n, len(_JOINT_FIELDS), 7))
-        self._rows = self.joint.reshape(n, -1)
         shapes = {name: () for name in ("time", "force_norm", "touch_force")}
         shapes.update({"ee_quat": (4,), "object_quat": (4,)})
         shapes.update({n: (3,) for n in ("ee_pos", "contact_force", "object_pos")})
@@ -233,7 +233,8 @@ class _LogBuffer:
     def before_step(self, j, t, q, dq, q_cmd, dq_cmd, k, tau, scene: Scene) -> None:
         a = self.arrays
         a["time"][j] = t
-        np.concatenate((q, dq, q_cmd, dq_cmd, k, tau), out=self._rows[j])
+        row = self.joint[j]
+        row[0], row[1], row[2], row[3], row[4], row[5] = q, dq, q_cmd, dq_cmd, k, tau
         a["ee_pos"][j], a["ee_quat"][j] = scene.ee_pose()
         a["object_pos"][j] = scene.object_pos()
         a["object_quat"][j] = scene.object_quat()
@@ -367,13 +368,9 @@ controller.ImpedanceController.tick` is called every step (its held damping desi
 
 
 def _runaway(qvel: list[float], dq_limit: list[float]) -> bool:
-    """Whether a joint speed exceeds its limit or any velocity is non-finite (NaN fails every
-    comparison). Plain floats: at seven values this is faster than numpy's reductions."""
-    n = len(dq_limit)
-    return not (
-        all(-lim <= v <= lim for v, lim in zip(qvel[:n], dq_limit, strict=True))
-        and math.isfinite(sum(qvel[n:]))
-    )
+    """Whether any velocity is non-finite or an arm joint's speed exceeds its limit (plain
+    floats: at a few values this is faster than numpy's reductions)."""
+    return not (math.isfinite(sum(qvel)) and all(map(operator.le, map(abs, qvel), dq_limit)))
 
 
 def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, progress) -> bool:
@@ -403,6 +400,10 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
     qvel = d.qvel
     q, dq, bias, applied = d.qpos[:7], qvel[:7], d.qfrc_bias[:7], d.qfrc_applied[:7]
     q_cmd = dq_cmd = k = dq_step = None
+    # MuJoCo's bias forces (C dq + g, updated in place by mj_step1) are the compensation torque
+    # unless it is gravity only or comes from Pinocchio.
+    h_is_bias = use_mj and coriolis
+    h = bias
     steps = range(n_steps)
     if progress:
         steps = tqdm(steps, desc="rollout", unit="step", mininterval=0.5)
@@ -415,10 +416,8 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
         else:
             q_cmd += dq_step  # first-order hold (q_cmd is the rollout's own copy)
         step1(m, d)  # position and velocity stages: M(q) and the bias forces at this state
-        if use_mj:
-            h = bias if coriolis else panda.gravity(q)
-        else:
-            h = panda.nonlinear_effects(q, dq) if coriolis else panda.gravity(q)
+        if not h_is_bias:
+            h = panda.gravity(q) if not coriolis else panda.nonlinear_effects(q, dq)
         if policy_now:
             if use_mj:
                 mujoco.mj_fullM(m, d, Mfull)

@@ -340,15 +340,24 @@ class Scene:
         if d.ncon == 0:
             return total
         f6 = np.zeros(6)
-        geoms = d.contact.geom
-        for i in np.flatnonzero((geoms[:, 0] == self.tip_geom) | (geoms[:, 1] == self.tip_geom)):
-            if d.contact.efc_address[i] < 0:
+        fw = np.zeros(3)
+        con = d.contact
+        tip = self.tip_geom
+        frames = con.frame
+        # Plain lists: at a handful of contacts a Python loop beats numpy's masking.
+        for i, ((g1, g2), adr) in enumerate(
+            zip(con.geom.tolist(), con.efc_address.tolist(), strict=True)
+        ):
+            if adr < 0 or tip not in (g1, g2):
                 continue
-            mujoco.mj_contactForce(m, d, int(i), f6)
+            mujoco.mj_contactForce(m, d, i, f6)
             # Contact frame rows: normal (from geom1 to geom2) and tangents; f6[:3] is the force
-            # geom1 exerts on geom2 expressed in that frame.
-            fw = d.contact.frame[i].reshape(3, 3).T @ f6[:3]
-            total += fw if geoms[i, 0] == self.tip_geom else -fw
+            # geom1 exerts on geom2 expressed in that frame: world force = frame^T f.
+            mujoco.mju_mulMatTVec(fw, frames[i].reshape(3, 3), f6[:3])
+            if g1 == tip:
+                total += fw
+            else:
+                total -= fw
         return total
 
     def touch_force(self) -> float:
