@@ -35,6 +35,14 @@ def _pair(emg: np.ndarray, columns: Sequence[str], where: str) -> np.ndarray:
     )
 
 
+def _pair_names(columns: Sequence[str]) -> list[str]:
+    """Names of the two channels :func:`_pair` picks (agonist first)."""
+    cols = [c.lower() for c in columns]
+    if "biceps" in cols and "triceps" in cols:
+        return ["biceps", "triceps"]
+    return [str(c) for c in columns[:2]]
+
+
 def stiffness_limits(
     preset: str | StiffnessLimits = "button",
     k_min: Sequence[float] | None = None,
@@ -138,6 +146,7 @@ def stiffness_from_emg(
                 _pair(mvc.emg, mvc.emg_columns, str(mvc.path)),
                 fs,
                 kind=mapper.envelope_kind,
+                channel_names=_pair_names(rest.emg_columns),
             )
         except ValueError as exc:
             raise ValueError(f"{rest.path} / {mvc.path}: {exc}") from None

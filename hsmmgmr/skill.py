@@ -15,17 +15,16 @@ start pose, duration) are saved in one ``.npz`` file (:meth:`Skill.save`, :meth:
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
 
+from hsmmgmr._skill_io import FORMAT, VERSION, read_skill, write_skill
 from hsmmgmr.demo_stiffness import stiffness_from_emg
-from hsmmgmr.emg.calibration import Calibration
 from hsmmgmr.exceptions import NotFittedError
-from hsmmgmr.models import HSMM, HSMMParams
+from hsmmgmr.models import HSMM
 from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform
 from hsmmgmr.robots.equilibrium import equilibrium_reference
 
@@ -46,15 +45,8 @@ __all__ = [
 #: so the limit only matters where EM has not converged, which ConvergenceWarning reports.
 DEFAULT_N_ITER = 100
 
-SKILL_FORMAT = "hsmmgmr.skill"
-SKILL_VERSION = 1
-_PARAM_FIELDS = ("init", "trans", "dur_mean", "dur_var", "means", "covs")
-
-
-def _params_to_dict(prefix: str, params, max_duration: int) -> dict:
-    out = {f"{prefix}_{f}": np.asarray(getattr(params, f), dtype=np.float64) for f in _PARAM_FIELDS}
-    out[f"{prefix}_max_duration"] = np.asarray(int(max_duration))
-    return out
+SKILL_FORMAT = FORMAT
+SKILL_VERSION = VERSION
 
 
 class Skill:
@@ -236,6 +228,7 @@ class Skill:
         q_refs: Sequence[np.ndarray] | None = None,
     ) -> Skill:
         """Train both HSMMs from arrays (see :meth:`prepare` for shapes). Returns self."""
+        self.calibration_ = None  # fit() sets the sEMG calibration the stiffness came from
         dt, z1, z2 = self.prepare(times, qs, ks, q_refs)
         self.reference_ = "measured" if q_refs is None else "equilibrium"
         J0 = z1[0].shape[1] // 2
@@ -414,7 +407,6 @@ class Skill:
                 "calibration must be an hsmmgmr.emg.calibration.Calibration (or None), got "
                 f"{type(calibration).__name__}"
             )
-        self.calibration_ = calibration
         if stiffness is None:
             ks = []
             for m, d in enumerate(demos):
@@ -470,9 +462,9 @@ class Skill:
                     )
                 except ValueError as exc:
                     raise ValueError(f"{d.path or f'demo {m}'}: {exc}") from None
-        return self.fit_arrays(
-            [d.time for d in demos], [d.q for d in demos], ks, progress, q_refs=q_refs
-        )
+        self.fit_arrays([d.time for d in demos], [d.q for d in demos], ks, progress, q_refs=q_refs)
+        self.calibration_ = calibration
+        return self
 
     @property
     def lead_per_state_(self) -> np.ndarray:
@@ -581,139 +573,13 @@ class Skill:
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path) -> Path:
-        """Write both models and the metadata to one ``.npz`` file; returns the path."""
+        """Write both models and the metadata to one ``.npz`` file; returns the path.
+
+        Each HSMM is stored through :meth:`HSMM.save` (format in :mod:`hsmmgmr._skill_io`)."""
         self.check_fitted()
-        path = Path(path)
-        data = {
-            "format": np.asarray(SKILL_FORMAT),
-            "version": np.asarray(SKILL_VERSION),
-            "dt": np.asarray(self.dt_),
-            "n_joints": np.asarray(self.n_joints_),
-            "k_min": self.k_min_,
-            "k_max": self.k_max_,
-            "q_start": self.q_start_,
-            "durations": self.durations_,
-            "final_state": np.asarray(self.final_state_),
-            "dq_max": self.dq_max_,
-            "q_lo": self.q_lo_,
-            "q_hi": self.q_hi_,
-            "log_likelihood": np.asarray(
-                [self.log_likelihood_motion_, self.log_likelihood_stiffness_]
-            ),
-            "settings": np.asarray(
-                [self.n_states_motion, self.n_states_stiffness, self.n_iter, self.seed],
-                dtype=np.int64,
-            ),
-            "reg_covar": np.asarray(float(self.reg_covar)),
-            "reference": np.asarray(self.reference_),
-            "offset_max": np.asarray(self.offset_max_),
-            "lead_range_per_state": np.asarray(self.lead_range_per_state_),
-            "windows": np.asarray(self.windows_),
-            "trim_rest": np.asarray(np.nan if self.trim_rest is None else float(self.trim_rest)),
-            "contracting": np.asarray(bool(self.contracting)),
-        }
-        for key in ("motion", "stiffness"):
-            fl = getattr(self, f"var_floor_{key}_", None)
-            if fl is not None:
-                data[f"var_floor_{key}"] = np.asarray(fl)
-        cal = getattr(self, "calibration_", None)
-        if cal is not None:
-            data["calibration_json"] = np.asarray(json.dumps(cal.to_dict()))
-        data.update(
-            _params_to_dict("motion", self.motion_model_.params_, self.motion_model_.max_duration_)
-        )
-        data.update(
-            _params_to_dict(
-                "stiffness", self.stiffness_model_.params_, self.stiffness_model_.max_duration_
-            )
-        )
-        if path.parent and not path.parent.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:
-            np.savez(fh, **data)
-        return path
+        return write_skill(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> Skill:
         """Read a skill written by :meth:`save`; ValueError if the file is not one."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such file")
-        try:
-            z = np.load(path, allow_pickle=False)
-        except Exception as exc:  # noqa: BLE001 - any unreadable file is a user error here
-            raise ValueError(
-                f"{path}: not a readable .npz file ({exc.__class__.__name__})"
-            ) from None
-        with z:
-            if "format" not in z.files or str(z["format"]) != SKILL_FORMAT:
-                raise ValueError(f"{path}: not a saved hsmmgmr skill (made by `hsmmgmr fit`)")
-            version = int(z["version"])
-            if version != SKILL_VERSION:
-                raise ValueError(
-                    f"{path}: skill file version {version}, this hsmmgmr reads version "
-                    f"{SKILL_VERSION}; re-train with `hsmmgmr fit`"
-                )
-            missing = [
-                f"{p}_{f}"
-                for p in ("motion", "stiffness")
-                for f in (*_PARAM_FIELDS, "max_duration")
-                if f"{p}_{f}" not in z.files
-            ]
-            if missing:
-                raise ValueError(f"{path}: corrupt skill file, missing {missing}")
-            settings = z["settings"].astype(int)
-            sk = cls(
-                n_states_motion=int(settings[0]),
-                n_states_stiffness=int(settings[1]),
-                n_iter=int(settings[2]),
-                seed=int(settings[3]),
-                dt=float(z["dt"]),
-                reg_covar=float(z["reg_covar"]) if "reg_covar" in z.files else 1e-2,
-            )
-            models = []
-            for p in ("motion", "stiffness"):
-                params = HSMMParams(*(np.array(z[f"{p}_{f}"]) for f in _PARAM_FIELDS))
-                models.append(HSMM.from_params(params, int(z[f"{p}_max_duration"])))
-            sk.motion_model_, sk.stiffness_model_ = models
-            sk.dt_ = float(z["dt"])
-            sk.reference_ = str(z["reference"]) if "reference" in z.files else "measured"
-            sk.n_joints_ = int(z["n_joints"])
-            sk.k_min_ = np.array(z["k_min"])
-            sk.k_max_ = np.array(z["k_max"])
-            sk.q_start_ = np.array(z["q_start"])
-            sk.durations_ = np.array(z["durations"])
-            sk.final_state_ = int(z["final_state"]) if "final_state" in z.files else None
-            sk.dq_max_ = np.array(z["dq_max"]) if "dq_max" in z.files else None
-            sk.q_lo_ = np.array(z["q_lo"]) if "q_lo" in z.files else None
-            sk.q_hi_ = np.array(z["q_hi"]) if "q_hi" in z.files else None
-            nj = int(z["n_joints"])
-            sk.offset_max_ = np.array(z["offset_max"]) if "offset_max" in z.files else np.zeros(nj)
-            sk.windows_ = np.array(z["windows"]) if "windows" in z.files else None
-            sk.lead_range_per_state_ = (
-                np.array(z["lead_range_per_state"])
-                if "lead_range_per_state" in z.files
-                else np.stack([-1.0, 1.0])[:, None, None]
-                * np.tile(sk.offset_max_, (int(settings[0]), 1))[None]
-            )
-            sk.contracting = bool(z["contracting"]) if "contracting" in z.files else False
-            if "trim_rest" in z.files:
-                tr = float(z["trim_rest"])
-                sk.trim_rest = None if np.isnan(tr) else tr
-            for key in ("motion", "stiffness"):
-                f = f"var_floor_{key}"
-                setattr(sk, f + "_", np.array(z[f]) if f in z.files else None)
-            sk.var_floor = {"motion": sk.var_floor_motion_, "stiffness": sk.var_floor_stiffness_}
-            sk.duration_ = float(sk.durations_.mean())
-            sk.calibration_ = None
-            if "calibration_json" in z.files:
-                try:
-                    sk.calibration_ = Calibration.from_dict(json.loads(str(z["calibration_json"])))
-                except (ValueError, KeyError, TypeError) as exc:
-                    raise ValueError(
-                        f"{path}: corrupt sEMG calibration in the skill: {exc}"
-                    ) from None
-            sk.log_likelihood_motion_, sk.log_likelihood_stiffness_ = (
-                float(v) for v in z["log_likelihood"]
-            )
-        return sk
+        return read_skill(cls, path)
