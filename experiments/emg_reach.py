@@ -803,8 +803,8 @@ def paired_time_test(a: list, b: list, max_task_s: float) -> dict:
 # Study
 # ----------------------------------------------------------------------------------------------
 def quick_config(**kw) -> ReachConfig:
-    """Smoke-size settings: 3 targets per condition, 40 s per task."""
-    base = {"targets": 3, "max_task_s": 40.0, "quick": True, "nn_points": 1000}
+    """Smoke-size settings: 2 targets per condition, 30 s per task."""
+    base = {"targets": 2, "max_task_s": 30.0, "quick": True, "nn_points": 1000}
     base.update(kw)
     return ReachConfig(**base)
 
@@ -1230,7 +1230,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=3, help="random seed (default 3)")
     ap.add_argument("--trials", type=int, default=None, help="targets per condition (30)")
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: CPU cores)")
-    ap.add_argument("--quick", action="store_true", help="smoke-size run (3 targets, 40 s each)")
+    ap.add_argument("--quick", action="store_true", help="smoke-size run (2 targets, 30 s each)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = ap.parse_args(argv)
     if args.trials is not None and args.trials < 1:
