@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="study seed (default 1)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (10)")
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
-    ap.add_argument("--quick", action="store_true", help="4 trials of 14 segments")
+    ap.add_argument("--quick", action="store_true", help="6 trials of 14 segments")
     ap.add_argument(
         "--variant",
         choices=("delay", "activation"),

@@ -76,6 +76,10 @@ class SessionConfig:
     person_kx: float = 100.0
     person_dx: float = 10.0
     drift_magnitude: float = 0.3
+    #: person-to-person spread of the feedback gains (uniform, +-) and signal-dependent motor
+    #: noise (relative std of the neural drive per 5 ms sample; Harris & Wolpert 1998)
+    person_spread: float = 0.2
+    motor_noise: float = 0.05
     # estimator
     variant: str = "delay"  # "delay": 30-tap line (sec. 4.3); "activation": eq. 23 + eq. 30
     n_taps: int = 30
@@ -210,6 +214,36 @@ class Calibration:
         )
 
 
+class StreamingEstimator:
+    """Sample-by-sample form of the fitted tapped-delay estimator (same output as
+    ``TappedDelayEstimator.predict`` on the whole signal, row by row).
+
+    Raises ``ValueError`` when a sample's sEMG channel count differs from the fit's.
+    """
+
+    def __init__(self, est: TappedDelayEstimator, n_channels: int) -> None:
+        self.n_channels = int(n_channels)
+        if est.coef_.shape[0] != est.n_lags * self.n_channels:
+            raise ValueError(
+                f"the estimator was fitted on {est.coef_.shape[0] // est.n_lags} sEMG channels, "
+                f"not {self.n_channels}"
+            )
+        self.coef = est.coef_
+        self.icpt = est.intercept_
+        self.hist = np.zeros((est.n_lags, self.n_channels))
+
+    def update(self, m: np.ndarray) -> np.ndarray:
+        """Push one envelope sample (n_channels,) and return the estimate (n_outputs,)."""
+        if m.shape != (self.n_channels,):
+            raise ValueError(
+                f"sEMG sample has {m.shape} channels but the estimator was fitted on "
+                f"{self.n_channels}; record the calibration with the same electrodes"
+            )
+        self.hist[1:] = self.hist[:-1]
+        self.hist[0] = m
+        return self.hist.reshape(-1) @ self.coef + self.icpt
+
+
 def _smooth_profile(rng, n: int, lo: float, hi: float, knot_s: float = 0.8) -> np.ndarray:
     n_knots = int(np.ceil(n / (knot_s * FS))) + 2
     knots = rng.uniform(lo, hi, n_knots)
@@ -282,8 +316,87 @@ def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> C
 # ------------------------------------------------------------------------------------------
 def trial_rng(seed: int, trial: int, stream: int) -> np.random.Generator:
     """Independent generator of trial ``trial``, stream 0 calibration, 1 drift, 2 task sEMG,
-    3 learner (the same for every condition)."""
+    3 learner, 4 the person's gains and motor noise (the same for every condition)."""
     return np.random.default_rng([int(seed), int(trial), int(stream)])
+
+
+class RobotLoop:
+    """The robot side: admittance reference (seed eq. 10), differential IK, joint impedance.
+
+    :meth:`reference` runs at 200 Hz on the force error ``f_inp - f_u`` (None: hold still);
+    :meth:`run` then plays the five 1 kHz physics steps of eq. (22) with the held commands
+    and the feed-forward of the robot's own share ``m/2 (g + z''_ref)`` of the load
+    (``carry_share``; the robot knows the load's mass, as the seed's ``f_u`` does).
+    """
+
+    def __init__(self, scene, ctrl, cfg: SessionConfig, *, carry_share: bool = True) -> None:
+        self.sc, self.ctrl, self.panda, self.cfg = scene, ctrl, scene.panda, cfg
+        task = cfg.task
+        self.x0 = np.asarray(task.ee_start, dtype=np.float64)
+        self.q_cmd = scene.q_start.copy()
+        self.dq_cmd = np.zeros(7)
+        self.k_joint = np.asarray(LIBFRANKA_K_GAINS, dtype=np.float64)
+        self.m_share = 0.5 * task.load_mass if carry_share else 0.0
+        self.adm = (
+            np.array([cfg.adm_mass + cfg.adm_gain * 0.5 * task.load_mass]),
+            np.array([cfg.adm_damping]),
+            np.array([cfg.adm_stiffness]),
+            np.array([cfg.adm_gain]),
+            np.array([self.x0[2]]),
+        )
+        self.z_ref = np.array([self.x0[2]])
+        self.v_ref = np.zeros(1)
+        self.a_ref = np.zeros(1)
+        self.tau_ff = np.zeros(7)
+        self.dt_slow = SUB * scene.dt
+
+    def reference(self, force_error: float | None) -> None:
+        """Admittance step on ``force_error`` (N; None: no input, hold), IK, feed-forward."""
+        cfg, panda = self.cfg, self.panda
+        if force_error is not None:
+            self.z_ref, self.v_ref, self.a_ref = admittance_step(
+                self.z_ref, self.v_ref, np.array([force_error]), self.dt_slow, *self.adm
+            )
+        p_cmd, R_cmd = panda.fk(self.q_cmd)
+        e_p = np.array([self.x0[0], self.x0[1], self.z_ref[0]]) - p_cmd
+        e_r = rotation_error(R_cmd, R_DOWN)
+        v6 = np.concatenate([[0.0, 0.0, self.v_ref[0]] + cfg.ik_gain * e_p, cfg.ik_gain * e_r])
+        self.dq_cmd = dls_joint_velocity(panda.jacobian(self.q_cmd), v6, cfg.ik_damping)
+        Jr = panda.jacobian(self.sc.data.qpos[:7].copy())
+        self.tau_ff = Jr[:3].T @ np.array([0.0, 0.0, self.m_share * (GRAVITY + self.a_ref[0])])
+
+    def run(self, hand_force: np.ndarray | None = None) -> None:
+        """The 1 kHz joint impedance of eq. (22) for one 200 Hz period."""
+        sc, ctrl = self.sc, self.ctrl
+        for _ in range(SUB):
+            self.q_cmd = self.q_cmd + self.dq_cmd * sc.dt
+            qm = sc.data.qpos[:7].copy()
+            dqm = sc.data.qvel[:7].copy()
+            tau = ctrl.tick(
+                qm, dqm, self.q_cmd, self.dq_cmd, self.k_joint, sc.mass_matrix(), sc.bias()
+            )
+            sc.step(tau + self.tau_ff, hand_force)
+
+
+def robot_step_response(force: float, duration: float, cfg: SessionConfig | None = None) -> dict:
+    """The robot loop alone (scene without load or person) driven by a constant force error.
+
+    Returns times (s), the measured end-effector height and the admittance reference (m), for
+    comparison with the closed form of the admittance law.
+    """
+    cfg = cfg if cfg is not None else SessionConfig()
+    sc = CooperativeScene(cfg.task, load=False)
+    ctrl = ImpedanceController(sc.panda)
+    robot = RobotLoop(sc, ctrl, cfg, carry_share=False)
+    n = int(round(duration * FS))
+    t, z, zr = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        robot.reference(force)
+        robot.run(None)
+        t[k] = (k + 1) / FS
+        z[k] = sc.panda.fk(sc.data.qpos[:7].copy())[0][2]
+        zr[k] = robot.z_ref[0]
+    return {"t": t, "z": z, "z_ref": zr, "z0": float(robot.x0[2])}
 
 
 class _Workspace:
@@ -323,7 +436,7 @@ def run_session(
     t_wall = time.perf_counter()
     task, mus = cfg.task, cfg.muscles
     ws = workspace(cfg)
-    sc, ctrl, panda = ws.scene, ws.ctrl, ws.scene.panda
+    sc, ctrl = ws.scene, ws.ctrl
     arm = PlanarArm(task.shoulder)
     cal = calibrate(cfg, arm, trial_rng(seed, trial, 0))
     drifting = condition in ("drift", "drift+gpomdp")
@@ -332,6 +445,12 @@ def run_session(
         drift = Drift.none()
     n_ticks = int(round(cfg.n_segments * cfg.segment_s * FS))
     emg = EMGModel(n_ticks, FS, seed=trial_rng(seed, trial, 2))
+    prng = trial_rng(seed, trial, 4)
+    kp, kd = (
+        g * prng.uniform(1 - cfg.person_spread, 1 + cfg.person_spread)
+        for g in (cfg.person_kp, cfg.person_kd)
+    )
+    motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, 4))
     learner = None
     seg_ticks = int(round(cfg.segment_s * FS))
     n_phases = max(1, seg_ticks // cfg.policy_ticks)
@@ -347,11 +466,7 @@ def run_session(
             seed=trial_rng(seed, trial, 3),
         )
     env_stream = cal.envelope_stream()
-    est = cal.estimator
-    n_lags = est.n_lags
-    coef = est.coef_
-    icpt = est.intercept_
-    hist = np.zeros((n_lags, 4))
+    est = StreamingEstimator(cal.estimator, n_channels=emg.carrier.shape[1])
     b_act, a_act = mus.filter_coeffs()
     d_act = len(b_act) - 1
     alpha_act = b_act[-1]
@@ -361,24 +476,10 @@ def run_session(
     targets = target_sequence(task, cfg.n_segments)
 
     sc.reset()
-    q_cmd = sc.q_start.copy()
-    dq_cmd = np.zeros(7)
-    k_joint = np.asarray(LIBFRANKA_K_GAINS, dtype=np.float64)
-    x0 = np.asarray(task.ee_start, dtype=np.float64)
-    m_load = task.load_mass
+    robot = RobotLoop(sc, ctrl, cfg, carry_share=True)
     share = task.share_force
-    m_eff = np.array([cfg.adm_mass + cfg.adm_gain * 0.5 * m_load])
-    adm = (
-        m_eff,
-        np.array([cfg.adm_damping]),
-        np.array([cfg.adm_stiffness]),
-        np.array([cfg.adm_gain]),
-        np.array([x0[2]]),
-    )
-    z_ref, v_ref, a_ref = np.array([x0[2]]), np.zeros(1), np.zeros(1)
+    m_load = task.load_mass
     x_h0 = task.hand_start[0]
-    dt_slow = SUB * sc.dt
-    tau_ff = np.zeros(7)
     a_pol = cfg.action_offset
     r_acc = 0.0
     hand_force = np.zeros(3)
@@ -402,11 +503,12 @@ def run_session(
             z_load = float(sc.load_pos()[2])
             # --- the person: intended force, muscles, activation dynamics, hand force
             s_drift = float(drift.level(t))
-            fz_des = 0.5 * m_load * (GRAVITY + acc_d) + cfg.person_kp * (z_d - hp[2])
-            fz_des += cfg.person_kd * (v_d - hv[2])
+            fz_des = 0.5 * m_load * (GRAVITY + acc_d) + kp * (z_d - hp[2])
+            fz_des += kd * (v_d - hv[2])
             fx_des = cfg.person_kx * (x_h0 - hp[0]) - cfg.person_dx * hv[0]
             tau_des = Jh.T @ np.array([fx_des, fz_des])
             exc = mus.excitation(tau_des, drift.cocontraction_rise * s_drift)
+            exc = np.clip(exc * motor[k], 0.0, 1.0)
             e_buf[1:] = e_buf[:-1]
             e_buf[0] = exc
             u = alpha_act * e_buf[d_act] - a_act[1] * u1 - a_act[2] * u2
@@ -417,9 +519,7 @@ def run_session(
             raw = emg.sample(k, exc, drift.gains(s_drift), drift.mixing(s_drift, emg.crosstalk))
             env = env_stream.process(raw[None, :])[0]
             m = env if cal.variant == "activation" else env / cal.scale
-            hist[1:] = hist[:-1]
-            hist[0] = m
-            tau_est = hist.reshape(-1) @ coef + icpt
+            tau_est = est.update(m)
             f_est = float(solve_transpose_2x2(Jh, tau_est)[1])
             # --- learner: reward of the state reached by the previous action, then a new action
             r = reward(
@@ -449,23 +549,12 @@ def run_session(
                 f_inp = share  # nothing drives the admittance: the robot holds its height
             else:
                 f_inp = f_est + a_pol
-            if condition != "no-estimator":
-                z_ref, v_ref, a_ref = admittance_step(
-                    z_ref, v_ref, np.array([f_inp - share]), dt_slow, *adm
-                )
-            p_cmd, R_cmd = panda.fk(q_cmd)
-            e_p = np.array([x0[0], x0[1], z_ref[0]]) - p_cmd
-            e_r = rotation_error(R_cmd, R_DOWN)
-            v6 = np.concatenate([[0.0, 0.0, v_ref[0]] + cfg.ik_gain * e_p, cfg.ik_gain * e_r])
-            dq_cmd = dls_joint_velocity(panda.jacobian(q_cmd), v6, cfg.ik_damping)
-            q = sc.data.qpos[:7]
-            Jr = panda.jacobian(q.copy())
-            tau_ff = Jr[:3].T @ np.array([0.0, 0.0, 0.5 * m_load * (GRAVITY + a_ref[0])])
+            robot.reference(f_inp - share if condition != "no-estimator" else None)
             log[k] = (
                 t,
                 z_load,
                 z_d,
-                z_ref[0],
+                robot.z_ref[0],
                 f_true,
                 f_est,
                 f_inp,
@@ -475,13 +564,7 @@ def run_session(
                 *u,
                 *m,
             )
-            # --- 1 kHz joint impedance (eq. 22) with the held commands
-            for _ in range(SUB):
-                q_cmd = q_cmd + dq_cmd * sc.dt
-                qm = sc.data.qpos[:7].copy()
-                dqm = sc.data.qvel[:7].copy()
-                tau = ctrl.tick(qm, dqm, q_cmd, dq_cmd, k_joint, sc.mass_matrix(), sc.bias())
-                sc.step(tau + tau_ff, hand_force)
+            robot.run(hand_force)
             if not np.isfinite(sc.data.qpos).all():
                 raise RuntimeError(
                     f"physics diverged at t = {t:.3f} s ({condition}, trial {trial})"

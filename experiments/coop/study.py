@@ -37,7 +37,7 @@ METRICS = (
 
 @dataclass
 class StudyConfig:
-    """What to run. ``quick``: 4 trials of 14 segments (the test-suite size)."""
+    """What to run. ``quick``: 6 trials of 14 segments (the test-suite size)."""
 
     seed: int = 1
     trials: int = 10
@@ -53,7 +53,7 @@ class StudyConfig:
     ) -> StudyConfig:
         cfg = cls(**kw)
         if quick:
-            cfg.trials, cfg.n_segments = 4, 14
+            cfg.trials, cfg.n_segments = 6, 14
         if trials is not None:
             cfg.trials = int(trials)
         if seed is not None:
@@ -161,7 +161,11 @@ def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
             comp[metric] = {
                 "drift_minus_fixed": _interval(loss),
                 "drift_minus_gpomdp": _interval(gain),
+                # scale-free paired effects: the drift's size differs a lot between trials
+                "log_drift_over_fixed": _interval(np.log(p[:, 1] / p[:, 0])),
+                "log_drift_over_gpomdp": _interval(np.log(p[:, 1] / p[:, 2])),
                 "recovered_fraction": float(gain.mean() / loss.mean()) if loss.mean() else None,
+                "recovered_fraction_per_trial": _interval(gain / loss),
             }
     return {"conditions": conds, "comparison": comp}
 
@@ -225,10 +229,13 @@ def format_tables(results: dict) -> str:
         lines.append(f"{d['label']:<33} " + " | ".join(cells))
     for metric, d in results["comparison"].items():
         a, b = d["drift_minus_fixed"], d["drift_minus_gpomdp"]
+        la, lb = d["log_drift_over_fixed"], d["log_drift_over_gpomdp"]
         frac = d["recovered_fraction"]
         lines.append(
-            f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}]; "
-            f"drift - gpomdp {b['mean']:.4f} [{b['lo']:.4f}, {b['hi']:.4f}]; recovered "
+            f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}] "
+            f"(log ratio {la['mean']:.3f} [{la['lo']:.3f}, {la['hi']:.3f}]); drift - gpomdp "
+            f"{b['mean']:.4f} [{b['lo']:.4f}, {b['hi']:.4f}] (log ratio {lb['mean']:.3f} "
+            f"[{lb['lo']:.3f}, {lb['hi']:.3f}]); recovered "
             f"{'-' if frac is None else f'{100 * frac:.0f} %'}"
         )
     return "\n".join(lines)

@@ -163,6 +163,9 @@ class CooperativeScene:
     panda : Panda, optional
     timestep : float
         Physics step, s (1 ms: the joint controller's rate).
+    load : bool
+        False: the bare arm (no bar, no hand, no constraints), e.g. to check the robot loop
+        alone; the load and hand accessors are then unavailable.
 
     Attributes
     ----------
@@ -172,7 +175,12 @@ class CooperativeScene:
     """
 
     def __init__(
-        self, task: CooperativeTask | None = None, panda: Panda | None = None, *, timestep=1e-3
+        self,
+        task: CooperativeTask | None = None,
+        panda: Panda | None = None,
+        *,
+        timestep: float = 1e-3,
+        load: bool = True,
     ) -> None:
         self.task = task if task is not None else CooperativeTask()
         self.panda = panda if panda is not None else Panda()
@@ -195,71 +203,74 @@ class CooperativeScene:
         light = wb.add_light()
         light.pos = [0.6, -0.6, 1.8]
         light.dir = [-0.2, 0.3, -1.0]
-        ee = np.asarray(t.ee_start, dtype=np.float64)
-        load = wb.add_body()
-        load.name = "load"
-        load.pos = ee + np.array([0.5 * t.load_length, 0.0, 0.0])
-        load.add_freejoint().name = "load"
-        g = load.add_geom()
-        g.name = "load"
-        g.type = mujoco.mjtGeom.mjGEOM_BOX
-        g.size = [0.5 * t.load_length, 0.03, 0.015]
-        g.mass = t.load_mass
-        g.rgba = [0.2, 0.45, 0.8, 1.0]
-        g.contype = g.conaffinity = 0
-        hand = wb.add_body()
-        hand.name = "hand"
-        hand.pos = t.hand_start
-        hand.add_freejoint().name = "hand"
-        h = hand.add_geom()
-        h.name = "hand"
-        h.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        h.size = [0.035, 0, 0]
-        h.mass = t.hand_mass
-        h.rgba = [0.9, 0.7, 0.55, 1.0]
-        h.contype = h.conaffinity = 0
-        # The weld's relative pose is that of the start configuration (not of qpos0 = zeros):
-        # computed from a first compile with the arm at q_start.
-        m0 = spec.compile()
-        d0 = mujoco.MjData(m0)
-        d0.qpos[:7] = self.q_start
-        mujoco.mj_kinematics(m0, d0)
-        b7 = m0.body("panda_link7").id
-        p7, q7 = d0.xpos[b7].copy(), d0.xquat[b7].copy()
-        R7 = d0.xmat[b7].reshape(3, 3)
-        weld = spec.add_equality()
-        weld.name = "grip"
-        weld.type = mujoco.mjtEq.mjEQ_WELD
-        weld.objtype = mujoco.mjtObj.mjOBJ_BODY
-        weld.name1, weld.name2 = "panda_link7", "load"
-        data = np.zeros(mujoco.mjNEQDATA)
-        data[3:6] = R7.T @ (np.asarray(load.pos) - p7)
-        data[6:10] = _quat_mul(_quat_conj(q7), np.array([1.0, 0, 0, 0]))
-        data[10] = 1.0
-        weld.data = data
-        weld.solref = list(_EQ_SOLREF)
-        ball = spec.add_equality()
-        ball.name = "hand_grip"
-        ball.type = mujoco.mjtEq.mjEQ_CONNECT
-        ball.objtype = mujoco.mjtObj.mjOBJ_BODY
-        # body1 = load, anchor at its far end: the constraint force f acts on the load as +f.
-        ball.name1, ball.name2 = "load", "hand"
-        data = np.zeros(mujoco.mjNEQDATA)
-        data[:3] = [0.5 * t.load_length, 0.0, 0.0]
-        ball.data = data
-        ball.solref = list(_EQ_SOLREF)
+        self.has_load = bool(load)
+        if self.has_load:
+            ee = np.asarray(t.ee_start, dtype=np.float64)
+            load = wb.add_body()
+            load.name = "load"
+            load.pos = ee + np.array([0.5 * t.load_length, 0.0, 0.0])
+            load.add_freejoint().name = "load"
+            g = load.add_geom()
+            g.name = "load"
+            g.type = mujoco.mjtGeom.mjGEOM_BOX
+            g.size = [0.5 * t.load_length, 0.03, 0.015]
+            g.mass = t.load_mass
+            g.rgba = [0.2, 0.45, 0.8, 1.0]
+            g.contype = g.conaffinity = 0
+            hand = wb.add_body()
+            hand.name = "hand"
+            hand.pos = t.hand_start
+            hand.add_freejoint().name = "hand"
+            h = hand.add_geom()
+            h.name = "hand"
+            h.type = mujoco.mjtGeom.mjGEOM_SPHERE
+            h.size = [0.035, 0, 0]
+            h.mass = t.hand_mass
+            h.rgba = [0.9, 0.7, 0.55, 1.0]
+            h.contype = h.conaffinity = 0
+            # The weld's relative pose is that of the start configuration (not of qpos0 = zeros):
+            # computed from a first compile with the arm at q_start.
+            m0 = spec.compile()
+            d0 = mujoco.MjData(m0)
+            d0.qpos[:7] = self.q_start
+            mujoco.mj_kinematics(m0, d0)
+            b7 = m0.body("panda_link7").id
+            p7, q7 = d0.xpos[b7].copy(), d0.xquat[b7].copy()
+            R7 = d0.xmat[b7].reshape(3, 3)
+            weld = spec.add_equality()
+            weld.name = "grip"
+            weld.type = mujoco.mjtEq.mjEQ_WELD
+            weld.objtype = mujoco.mjtObj.mjOBJ_BODY
+            weld.name1, weld.name2 = "panda_link7", "load"
+            data = np.zeros(mujoco.mjNEQDATA)
+            data[3:6] = R7.T @ (np.asarray(load.pos) - p7)
+            data[6:10] = _quat_mul(_quat_conj(q7), np.array([1.0, 0, 0, 0]))
+            data[10] = 1.0
+            weld.data = data
+            weld.solref = list(_EQ_SOLREF)
+            ball = spec.add_equality()
+            ball.name = "hand_grip"
+            ball.type = mujoco.mjtEq.mjEQ_CONNECT
+            ball.objtype = mujoco.mjtObj.mjOBJ_BODY
+            # body1 = load, anchor at its far end: the constraint force f acts on the load as +f.
+            ball.name1, ball.name2 = "load", "hand"
+            data = np.zeros(mujoco.mjNEQDATA)
+            data[:3] = [0.5 * t.load_length, 0.0, 0.0]
+            ball.data = data
+            ball.solref = list(_EQ_SOLREF)
         self.spec = spec
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.dt = float(m.opt.timestep)
-        self.load_body = m.body("load").id
-        self.hand_body = m.body("hand").id
-        self.ball_eq = m.equality("hand_grip").id
-        self._load_qadr = int(m.joint("load").qposadr[0])
-        self._load_dadr = int(m.joint("load").dofadr[0])
-        self._hand_qadr = int(m.joint("hand").qposadr[0])
-        self._hand_dadr = int(m.joint("hand").dofadr[0])
+        if self.has_load:
+            self.load_body = m.body("load").id
+            self.hand_body = m.body("hand").id
+            self.ball_eq = m.equality("hand_grip").id
+            self._load_qadr = int(m.joint("load").qposadr[0])
+            self._load_dadr = int(m.joint("load").dofadr[0])
+            self._hand_qadr = int(m.joint("hand").qposadr[0])
+            self._hand_dadr = int(m.joint("hand").dofadr[0])
         self._M = np.zeros((m.nv, m.nv))
         self._ball_row = 6
         self.reset()
@@ -332,13 +343,14 @@ class CooperativeScene:
         """Arm bias torques (gravity + Coriolis of the arm alone), (7,)."""
         return self.data.qfrc_bias[:7].copy()
 
-    def step(self, tau: FloatArray, hand_force: FloatArray) -> None:
+    def step(self, tau: FloatArray, hand_force: FloatArray | None) -> None:
         """One physics step with arm torques ``tau`` (7,) N m and the muscle force on the hand
         ``hand_force`` (3,) N (the hand's own weight is added here: the person carries it)."""
         d = self.data
         d.qfrc_applied[:7] = tau
-        d.xfrc_applied[self.hand_body, :3] = hand_force
-        d.xfrc_applied[self.hand_body, 2] += self.task.hand_mass * GRAVITY
+        if self.has_load:
+            d.xfrc_applied[self.hand_body, :3] = 0.0 if hand_force is None else hand_force
+            d.xfrc_applied[self.hand_body, 2] += self.task.hand_mass * GRAVITY
         mujoco.mj_step(self.model, d)
 
 

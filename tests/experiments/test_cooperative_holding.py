@@ -1,0 +1,110 @@
+"""Cooperative-holding study (issue 11): estimator, configuration checks, --quick run."""
+
+import json
+
+import numpy as np
+import pytest
+
+from experiments.coop.sim import SessionConfig, StreamingEstimator
+from hsmmgmr.emg import TappedDelayEstimator, adjusted_r2
+
+
+def _synthetic(rng, n=4000, taps=((0.8, -0.3), (0.5, 0.2), (-0.2, 0.6)), c0=1.5):
+    x = np.convolve(rng.standard_normal(n + 50), np.ones(10) / 10, mode="same")[:n]
+    x2 = np.convolve(rng.standard_normal(n + 50), np.ones(7) / 7, mode="same")[:n]
+    X = np.column_stack([x, x2])
+    C = np.array(taps)  # (lags, channels)
+    y = np.full(n, c0)
+    for k in range(C.shape[0]):
+        y[k:] += X[: n - k] @ C[k]
+    return X, y + 0.01 * rng.standard_normal(n), C, c0
+
+
+def test_estimator_recovers_known_taps_and_adjusted_r2():
+    X, y, C, c0 = _synthetic(np.random.default_rng(0))
+    est = TappedDelayEstimator(n_lags=3).fit(X, y)
+    np.testing.assert_allclose(est.coef_[:, 0], C.reshape(-1), atol=0.01)
+    assert est.intercept_[0] == pytest.approx(c0, abs=0.01)
+    w = est.warmup
+    y_hat = est.predict(X)[w:]
+    np.testing.assert_allclose(est.adjusted_r2_, adjusted_r2(y[w:], y_hat, est.n_features_))
+    assert est.n_features_ == 6
+
+
+def test_streaming_estimator_equals_batch_prediction_and_checks_channels():
+    X, y, _, _ = _synthetic(np.random.default_rng(1), n=300)
+    est = TappedDelayEstimator(n_lags=3).fit(X, np.column_stack([y, -y]))
+    st = StreamingEstimator(est, n_channels=2)
+    online = np.array([st.update(row) for row in X])
+    np.testing.assert_allclose(online, est.predict(X), atol=1e-10)
+    with pytest.raises(ValueError, match="sEMG"):
+        st.update(np.ones(3))
+    with pytest.raises(ValueError, match="sEMG channels"):
+        StreamingEstimator(est, n_channels=4)
+
+
+def test_bad_configuration_raises_naming_it():
+    with pytest.raises(ValueError, match="alpha_p"):
+        SessionConfig(alpha_p=0.0)
+    with pytest.raises(ValueError, match="adm_mass"):
+        SessionConfig(adm_mass=-0.2)
+    with pytest.raises(ValueError, match="variant"):
+        SessionConfig(variant="nn")
+
+
+def test_cli_refuses_the_missing_3d_task(capsys):
+    from experiments.cooperative_holding import main
+
+    with pytest.raises(SystemExit):
+        main(["--task", "3d"])
+    assert "not implemented" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    from experiments.coop.study import StudyConfig, run_study
+
+    out = tmp_path_factory.mktemp("coop")
+    cfg = StudyConfig.make(quick=True, jobs=2)
+    return run_study(cfg, out, log=lambda *_: None), out
+
+
+def test_quick_run_writes_results_csv_and_figures(quick):
+    res, out = quick
+    data = json.loads((out / "results.json").read_text())
+    assert set(data["conditions"]) == {"oracle", "fixed", "drift", "drift+gpomdp", "no-estimator"}
+    for d in data["conditions"].values():
+        assert d["trials"] == 6 and len(d["rows"]) == 6
+        iv = d["metrics"]["rms_error_m"]
+        assert iv["lo"] <= iv["mean"] <= iv["hi"]
+    for name in ("conditions.csv", "trials.csv", "learning_curve.csv"):
+        assert (out / name).stat().st_size > 0
+    for name in (
+        "height_vs_target.png",
+        "force_estimate.png",
+        "drift_effect.png",
+        "learning_curve.png",
+    ):
+        assert (out / name).stat().st_size > 0
+
+
+def test_quick_run_drift_hurts_and_the_robot_without_estimator_is_worst(quick):
+    res, _ = quick
+    comp = res["comparison"]["rms_error_last_m"]
+    # condition 3 worse than 2: paired log ratio of the height error, 95 % interval above 0
+    assert comp["log_drift_over_fixed"]["lo"] > 0.0, comp["log_drift_over_fixed"]
+    c = res["conditions"]
+    assert (
+        c["no-estimator"]["metrics"]["rms_error_m"]["lo"]
+        > c["fixed"]["metrics"]["rms_error_m"]["hi"]
+    )
+    # the estimator's error under drift: larger than without drift
+    f = res["comparison"]["input_rmse_last_n"]["log_drift_over_fixed"]
+    assert f["lo"] > 0.0, f
+
+
+def test_quick_run_gpomdp_recovers_part_of_the_loss(quick):
+    res, _ = quick
+    # condition 4 better than 3 over the last third: paired log ratio, 95 % interval above 0
+    gain = res["comparison"]["rms_error_last_m"]["log_drift_over_gpomdp"]
+    assert gain["lo"] > 0.0, gain
