@@ -8,10 +8,11 @@ Timing (all in simulated seconds):
   first-order hold, ``q_cmd <- q_cmd + dq_cmd * dt``;
 - the log is sampled every ``log_dt`` (state before the step, torque applied during it).
 
-The controller of eq. (22) is :meth:`ImpedanceController.tick <hsmmgmr.robots.controller.\
-ImpedanceController.tick>`, called once per physics step with MuJoCo's M(q) and bias torques
-after ``mj_step1`` (or Pinocchio's, ``dynamics="pinocchio"``); the rollout holds no copy of the
-control law. Optional perturbations (:mod:`hsmmgmr.robots.perturbation`) add external forces
+The controller of eq. (22) is the :class:`~hsmmgmr.robots.controller.ImpedanceController`'s
+own step: at every policy tick its ``update`` (the damping design, recomputed when ``k``
+changed or ``q`` moved more than ``redesign_dq``; M(q) from MuJoCo's ``mj_fullM``) and at every
+physics step its ``apply`` with MuJoCo's bias torques after ``mj_step1`` (or Pinocchio's,
+``dynamics="pinocchio"``); the rollout holds no copy of the control law. Optional perturbations (:mod:`hsmmgmr.robots.perturbation`) add external forces
 after the controller's torque is written and before ``mj_step2``; the controller does not see
 them.
 
@@ -22,6 +23,7 @@ above 10x the URDF limits) stops early: the log holds the samples before the div
 
 from __future__ import annotations
 
+import bisect
 import math
 import operator
 import warnings
@@ -101,16 +103,21 @@ class TrajectoryPolicy:
         self.ts, self.Q, self.K = ts, Q, K
         self.slopes = np.diff(Q, axis=0) / np.diff(ts)[:, None]
         self.zero = np.zeros(Q.shape[1])
+        # Per-call work at the policy rate: knot lookup on a list (bisect), knot differences
+        # precomputed (the same values Q[j + 1] - Q[j] as computed per call).
+        self._t = ts.tolist()
+        self._dQ = np.diff(Q, axis=0)
+        self._dK = np.diff(K, axis=0)
 
     def __call__(self, q_meas, dq_meas, t):
-        ts, Q, K = self.ts, self.Q, self.K
+        ts, Q, K = self._t, self.Q, self.K
         if t <= ts[0]:
             return Q[0], self.zero, K[0]
         if t >= ts[-1]:
             return Q[-1], self.zero, K[-1]
-        j = int(np.searchsorted(ts, t, side="right")) - 1
+        j = bisect.bisect_right(ts, t) - 1
         a = (t - ts[j]) / (ts[j + 1] - ts[j])
-        return Q[j] + a * (Q[j + 1] - Q[j]), self.slopes[j], K[j] + a * (K[j + 1] - K[j])
+        return Q[j] + a * self._dQ[j], self.slopes[j], K[j] + a * self._dK[j]
 
 
 def _check_policy_output(out, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -120,9 +127,12 @@ def _check_policy_output(out, t: float) -> tuple[np.ndarray, np.ndarray, np.ndar
         arr = np.array(out, dtype=np.float64)
     except (TypeError, ValueError):
         arr = None
-    # Fast path: one array, one finiteness test (a sum is finite only if every term is).
-    if arr is not None and arr.shape == (3, 7) and math.isfinite(arr.sum()) and arr[2].min() >= 0:
-        return arr[0], arr[1], arr[2]
+    # Fast path: one array, one finiteness test on plain floats (a sum is finite only if every
+    # term is; an overflowing sum of finite values falls through to the checks below).
+    if arr is not None and arr.shape == (3, 7):
+        v = arr.ravel().tolist()
+        if math.isfinite(sum(v)) and min(v[14:]) >= 0:
+            return arr[0], arr[1], arr[2]
     try:
         q_cmd, dq_cmd, k = out
     except (TypeError, ValueError) as err:
@@ -373,16 +383,27 @@ def _runaway(qvel: list[float], dq_limit: list[float]) -> bool:
     return not (math.isfinite(sum(qvel)) and all(map(operator.le, map(abs, qvel), dq_limit)))
 
 
+def _apply_perturbations(perts: list, scene: Scene, t: float) -> np.ndarray:
+    """Let every perturbation add its force at time ``t``; their sum (3,), N."""
+    f = perts[0].apply(scene, t)
+    for pert in perts[1:]:
+        f = f + pert.apply(scene, t)
+    return f
+
+
 def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, progress) -> bool:
     """The 1 kHz loop (~10 us per step, so everything it touches is bound to locals).
 
-    Every ``n_pol`` steps: the policy with the measured state, and the controller's
-    :meth:`~hsmmgmr.robots.controller.ImpedanceController.update` of its damping design with
-    M(q). Every step: the first-order hold of the command, ``mj_step1`` (bias forces at the
-    current state), the controller's ``apply`` (eq. 22, written into ``qfrc_applied``), the
-    perturbations, ``mj_step2``, the task events and the divergence checks. Returns whether the
-    run diverged (non-finite state, MuJoCo's bad-acceleration warning, or joint speeds above
-    10x the URDF limits).
+    At a policy tick (every ``n_pol`` steps): the policy with the measured state, and the
+    controller's :meth:`~hsmmgmr.robots.controller.ImpedanceController.update` of its damping
+    design with M(q). At a log tick (every ``n_log`` steps): the log sample around the step.
+    Every step: the first-order hold of the command, ``mj_step1`` (bias forces at the current
+    state), the controller's ``apply`` (eq. 22, written into ``qfrc_applied``), the
+    perturbations, ``mj_step2`` and the task events. The steps between ticks run in an inner
+    loop that does only that; the divergence checks run at the ticks and after each stretch
+    between them. Returns whether the run diverged
+    (non-finite state, MuJoCo's bad-acceleration warning, or joint speeds above 10x the URDF
+    limits).
     """
     m, d = scene.model, scene.data
     dt = scene.dt
@@ -399,15 +420,14 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
     update_events = scene.update_events if scene.is_button else None
     qvel = d.qvel
     q, dq, bias, applied = d.qpos[:7], qvel[:7], d.qfrc_bias[:7], d.qfrc_applied[:7]
-    q_cmd = dq_cmd = k = dq_step = None
     # MuJoCo's bias forces (C dq + g, updated in place by mj_step1) are the compensation torque
     # unless it is gravity only or comes from Pinocchio.
     h_is_bias = use_mj and coriolis
     h = bias
-    steps = range(n_steps)
-    if progress:
-        steps = tqdm(steps, desc="rollout", unit="step", mininterval=0.5)
-    for i in steps:
+    bar = tqdm(total=n_steps, desc="rollout", unit="step", mininterval=0.5) if progress else None
+    i = 0
+    while i < n_steps:
+        # ---- a policy and/or log tick
         t = i * dt
         policy_now = i % n_pol == 0
         if policy_now:
@@ -428,15 +448,13 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
                 update(q, k, M)
             except ValueError as err:
                 raise ValueError(f"controller failed at t={t:.3f} s: {err}") from err
-        apply(q, dq, q_cmd, dq_cmd, h, out=applied)
+        apply(q, dq, q_cmd, dq_cmd, h, applied)
         log_now = i % n_log == 0
         if log_now:
             j = i // n_log
             log.before_step(j, t, q, dq, q_cmd, dq_cmd, k, applied, scene)
         if perts:
-            f_pert = perts[0].apply(scene, t)
-            for pert in perts[1:]:
-                f_pert = f_pert + pert.apply(scene, t)
+            f_pert = _apply_perturbations(perts, scene, t)
             if log_now:
                 log.arrays["perturbation_force"][j] = f_pert
         step2(m, d)
@@ -444,8 +462,31 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
             log.after_step(j, scene)
         if update_events is not None:
             update_events()
-        # Divergence checks: MuJoCo's bad-acceleration warning every step (it would silently
-        # reset the state); speeds and finiteness once per log sample (cheap enough at 100 Hz).
+        # Divergence checks: MuJoCo's bad-acceleration warning (it would silently reset the
+        # state); speeds and finiteness once per log sample (cheap enough at 100 Hz).
         if bad_qacc.number > warn0 or (log_now and _runaway(qvel.tolist(), dq_limit)):
             return True
+        # ---- the steps up to the next tick: hold, physics, eq. (22), events, checks
+        start = i + 1
+        stop = min(n_steps, start + (-start) % n_pol, start + (-start) % n_log)
+        for i in range(start, stop):
+            q_cmd += dq_step
+            step1(m, d)
+            if not h_is_bias:
+                h = panda.gravity(q) if not coriolis else panda.nonlinear_effects(q, dq)
+            apply(q, dq, q_cmd, dq_cmd, h, applied)
+            if perts:
+                _apply_perturbations(perts, scene, i * dt)
+            step2(m, d)
+            if update_events is not None:
+                update_events()
+        # MuJoCo's bad-acceleration warning (it resets the state) is checked once per stretch:
+        # before the next tick logs or calls the policy, at most n - 1 steps after it happened.
+        if bad_qacc.number > warn0:
+            return True
+        if bar is not None:
+            bar.update(stop - (start - 1))
+        i = stop
+    if bar is not None:
+        bar.close()
     return False

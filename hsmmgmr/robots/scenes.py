@@ -336,29 +336,32 @@ class Scene:
         positive y).
         """
         m, d = self.model, self.data
-        total = np.zeros(3)
         if d.ncon == 0:
-            return total
-        f6 = np.zeros(6)
-        fw = np.zeros(3)
+            return np.zeros(3)
         con = d.contact
         tip = self.tip_geom
-        frames = con.frame
-        # Plain lists: at a handful of contacts a Python loop beats numpy's masking.
+        f6 = np.zeros(6)
+        frames = None
+        tx = ty = tz = 0.0
+        # Plain floats: at a handful of contacts this is several times faster than numpy's
+        # masking and 3 x 3 products (which cost microseconds each at this size).
         for i, ((g1, g2), adr) in enumerate(
             zip(con.geom.tolist(), con.efc_address.tolist(), strict=True)
         ):
             if adr < 0 or tip not in (g1, g2):
                 continue
             mujoco.mj_contactForce(m, d, i, f6)
+            if frames is None:
+                frames = con.frame.tolist()
             # Contact frame rows: normal (from geom1 to geom2) and tangents; f6[:3] is the force
             # geom1 exerts on geom2 expressed in that frame: world force = frame^T f.
-            mujoco.mju_mulMatTVec(fw, frames[i].reshape(3, 3), f6[:3])
-            if g1 == tip:
-                total += fw
-            else:
-                total -= fw
-        return total
+            F = frames[i]
+            f0, f1, f2 = f6[:3].tolist()
+            sign = 1.0 if g1 == tip else -1.0
+            tx += sign * (F[0] * f0 + F[3] * f1 + F[6] * f2)
+            ty += sign * (F[1] * f0 + F[4] * f1 + F[7] * f2)
+            tz += sign * (F[2] * f0 + F[5] * f1 + F[8] * f2)
+        return np.array([tx, ty, tz])
 
     def touch_force(self) -> float:
         """Touch-sensor reading at the probe: summed normal contact force magnitude, N."""
