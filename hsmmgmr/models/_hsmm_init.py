@@ -15,11 +15,12 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hsmmgmr.models._gaussian import kmeans_pp_labels
 from hsmmgmr.models.params import HSMMParams
 
-__all__ = ["effective_floor", "initial_labels", "initial_params"]
+__all__ = ["check_var_floor", "effective_floor", "initial_labels", "initial_params"]
 
 
 def initial_labels(demos: list[np.ndarray], K: int, init: str, seed: int) -> list[np.ndarray]:
@@ -82,6 +83,20 @@ def initial_params(
         init = np.full(K, eps / (K - 1))
         init[0] = 1.0 - eps
     return HSMMParams(init, trans, dur_mean, dur_var, means, covs)
+
+
+def check_var_floor(var_floor: float | ArrayLike | None) -> np.ndarray | None:
+    """The ``var_floor`` setting as None or a float64 scalar / (D,) array of finite values >= 0
+    (zeros: no floor on that column); ValueError otherwise."""
+    if var_floor is None:
+        return None
+    vf = np.asarray(var_floor, dtype=np.float64)
+    if vf.ndim > 1 or not np.all(np.isfinite(vf)) or np.any(vf < 0):
+        raise ValueError(
+            "var_floor must be None, a scalar or a (D,) vector of finite values >= 0, "
+            f"got {var_floor!r}"
+        )
+    return vf
 
 
 def effective_floor(var_floor: np.ndarray | None, D: int, reg: np.ndarray) -> np.ndarray | None:

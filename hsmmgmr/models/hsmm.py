@@ -29,12 +29,10 @@ Conventions
   ``reg_covar * max(1, mean variance)`` (:func:`._gaussian.ridge`, shared with the GMM).
   Durations: ``dur_var >= min_dur_var``.
 * Variance floor (``var_floor``, scalar or (D,), optional): every covariance is raised to
-  ``Sigma >= diag(var_floor)`` in the Loewner order (eigenvalues below 1 in the floor-scaled
-  coordinates ``x / sqrt(var_floor)`` are raised to 1, :func:`._hsmm_ops.floor_covariances`).
-  This is the exact maximiser of the M-step under that constraint (eigenvalue clipping of the
-  weighted scatter), so EM stays monotone. Use it when the demonstrations hold a state's data
-  on a lower-dimensional set (a posture held still) while a new execution varies more than
-  that: :func:`hsmmgmr.skill.phase_variance` derives it from the demonstrations.
+  ``Sigma >= diag(var_floor)`` in the Loewner order, the exact constrained M-step, so EM stays
+  monotone (:func:`._hsmm_ops.floor_covariances`). Use it when the demonstrations hold a state
+  on a lower-dimensional set (a posture held still) while a new execution varies more:
+  :func:`hsmmgmr.skill.phase_variance` derives it from the demonstrations.
 * Initialisation: ``init="kbins"`` (deterministic, K equal time bins per demonstration, as
   pbdlib's ``init_hmm_kbins``) or ``"kmeans"`` (k-means++ seeded by ``seed``, states ordered
   by mean time), then left-to-right ``A`` and ``pi`` (:mod:`._hsmm_init`).
@@ -57,13 +55,18 @@ import jax.numpy as jnp
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hsmmgmr._validate import positive_int
+from hsmmgmr._validate import positive, positive_int
 from hsmmgmr.exceptions import NotFittedError
 from hsmmgmr.models import _data, _hsmm_io, _selection
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._em import EMMonitor, Progress, check_n_iter_tol, check_progress
 from hsmmgmr.models._gaussian import log_gaussian, ridge, training_ridge
-from hsmmgmr.models._hsmm_init import effective_floor, initial_labels, initial_params
+from hsmmgmr.models._hsmm_init import (
+    check_var_floor,
+    effective_floor,
+    initial_labels,
+    initial_params,
+)
 from hsmmgmr.models._hsmm_io import FORMAT, FORMAT_VERSION
 from hsmmgmr.models._jax import x64
 from hsmmgmr.models._sampling import sample_sequences
@@ -158,33 +161,22 @@ class HSMM:
         progress: Progress = "auto",
         backend: str = "auto",
     ) -> None:
-        n_states = positive_int(n_states, "n_states")
-        if max_duration is not None:
-            max_duration = positive_int(max_duration, "max_duration", "or None")
         if not (np.isfinite(reg_covar) and reg_covar >= 0):
             raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
-        if not (np.isfinite(min_dur_var) and min_dur_var > 0):
-            raise ValueError(f"min_dur_var must be finite and > 0, got {min_dur_var!r}")
         if init not in ("kbins", "kmeans"):
             raise ValueError(f"init must be 'kbins' or 'kmeans', got {init!r}")
         if backend not in _BACKENDS:
             raise ValueError(f"backend must be one of {_BACKENDS}, got {backend!r}")
-        self.n_states = n_states
-        self.max_duration = max_duration
+        self.n_states = positive_int(n_states, "n_states")
+        self.max_duration = (
+            None if max_duration is None else positive_int(max_duration, "max_duration", "or None")
+        )
         self.seed = int(seed)
         self.reg_covar = float(reg_covar)
-        self.min_dur_var = float(min_dur_var)
+        self.min_dur_var = positive(min_dur_var, "min_dur_var", "[samples^2]")
         self.init = init
         self.eta = float(eta)
-        if var_floor is not None:
-            vf = np.asarray(var_floor, dtype=np.float64)
-            if vf.ndim > 1 or not np.all(np.isfinite(vf)) or np.any(vf < 0):
-                raise ValueError(
-                    "var_floor must be None, a scalar or a (D,) vector of finite values >= 0, "
-                    f"got {var_floor!r}"
-                )
-            var_floor = vf
-        self.var_floor = var_floor
+        self.var_floor = check_var_floor(var_floor)
         self.n_iter, self.tol = check_n_iter_tol(n_iter, tol)
         self.verbose = bool(verbose)
         self.progress = check_progress(progress)
@@ -195,9 +187,7 @@ class HSMM:
         self.n_iter_ = 0
         self.converged_ = False
 
-    # ---------------------------------------------------------------------------------------
-    # construction
-    # ---------------------------------------------------------------------------------------
+    # --- construction ---------------------------------------------------------------------
     @classmethod
     def from_params(cls, params: HSMMParams, max_duration: int, **kwargs: Any) -> HSMM:
         """A fitted model from given parameters (validated by :func:`.params.check_params`).
@@ -228,9 +218,7 @@ class HSMM:
     def _backend(self) -> str:
         return ops.resolve_backend(self.backend)
 
-    # ---------------------------------------------------------------------------------------
-    # training
-    # ---------------------------------------------------------------------------------------
+    # --- training -------------------------------------------------------------------------
     def fit(
         self,
         demos: ArrayLike | Sequence[ArrayLike],
@@ -261,11 +249,8 @@ class HSMM:
         )
         backend = self._backend()
         T_max = max(z.shape[0] for z in demos)
-        self.max_duration_ = (
-            self.max_duration
-            if self.max_duration is not None
-            else int(math.ceil(self.eta * T_max / self.n_states))
-        )
+        # eq. 13 unless set (max_duration is None or a positive int)
+        self.max_duration_ = self.max_duration or int(math.ceil(self.eta * T_max / self.n_states))
         X = np.concatenate(demos)
         reg = training_ridge(X, self.reg_covar)
         floor = effective_floor(self.var_floor, X.shape[1], reg)
@@ -280,8 +265,7 @@ class HSMM:
         converged = False
         with x64():
             params = _jnp_params(p0)
-            Zj, Lj, Rj = jnp.asarray(Z), jnp.asarray(lengths), jnp.asarray(reg)
-            mdv = jnp.asarray(self.min_dur_var)
+            Zj, Lj, Rj, mdv = (jnp.asarray(a) for a in (Z, lengths, reg, self.min_dur_var))
             Fj = None if floor is None else jnp.asarray(floor)
             for _ in range(n_iter):
                 new, ll = ops.em_step(
@@ -317,14 +301,12 @@ class HSMM:
         ----------
         demos : as :meth:`fit` (every demonstration longer than the largest K).
         n_states : the candidate K (>= 1).
-        criterion : ``"bic"``: ``-2 log L + p log N``, N the total number of samples, with the
-            HSMM's own parameter count ``p = (K - 1) + K max(K - 2, 0) + 2 K + K D +
-            K D (D + 1) / 2`` (initial probabilities, transitions without self-transitions,
-            duration means and variances, Gaussian means, full covariances). ``"heldout"``:
-            leave-one-demo-out GMR error of ``out_dims`` from ``in_dims`` (each column divided
-            by its standard deviation; inf when a held-out demonstration cannot be explained;
-            >= 2 demonstrations). Lower is better; ties go to the smaller K
-            (:mod:`hsmmgmr.models._selection`).
+        criterion : ``"bic"`` (``-2 log L + p log N``, N samples in all, p the HSMM's own
+            count ``(K - 1) + K max(K - 2, 0) + 2 K + K D + K D (D + 1) / 2``: initial
+            probabilities, transitions without self-transitions, duration means and variances,
+            Gaussian means, full covariances) or ``"heldout"`` (leave-one-demo-out GMR error of
+            ``out_dims`` from ``in_dims``, per-column standardised; needs >= 2 demonstrations).
+            Lower is better, ties go to the smaller K (:mod:`hsmmgmr.models._selection`).
         in_dims, out_dims : disjoint column indices, required by ``"heldout"``.
         **settings : other ``__init__`` settings of every model (seed, var_floor, n_iter, ...).
 
@@ -338,13 +320,16 @@ class HSMM:
         demos = _data.check_demos(demos)
         return _selection.select(cls, demos, n_states, criterion, in_dims, out_dims, settings)
 
-    # ---------------------------------------------------------------------------------------
-    # likelihood, filtered state probabilities, segmentation
-    # ---------------------------------------------------------------------------------------
+    # --- likelihood, filtered state probabilities, segmentation ---------------------------
     def log_likelihood(
         self, demos: ArrayLike | Sequence[ArrayLike], per_demo: bool = False
     ) -> float | np.ndarray:
         """Log-likelihood under the segment-end convention of §3 [nats].
+
+        Parameters
+        ----------
+        demos : list of (T_m, D) arrays, or one (T, D) array.
+        per_demo : return one value per demonstration instead of the sum.
 
         Returns
         -------
@@ -354,32 +339,28 @@ class HSMM:
         demos = _data.check_demos(demos, n_dims=self.n_dims)
         Z, lengths = _pad(demos, self.max_duration_)
         with x64():
-            ll = np.asarray(
-                ops.loglik(
-                    _jnp_params(self.params_),
-                    jnp.asarray(Z),
-                    jnp.asarray(lengths),
-                    d_max=self.max_duration_,
-                    backend=self._backend(),
-                )
-            )
+            args = (_jnp_params(self.params_), jnp.asarray(Z), jnp.asarray(lengths))
+            ll = np.asarray(ops.loglik(*args, d_max=self.max_duration_, backend=self._backend()))
         return ll.astype(np.float64) if per_demo else float(np.sum(ll))
 
     def _dims(self, dims: ArrayLike, name: str = "dims") -> np.ndarray:
         return _as_dims(dims, self.n_dims, name)
 
-    def _inputs(self, x: ArrayLike, dims: np.ndarray, name: str = "x") -> np.ndarray:
-        return _data.check_inputs(x, dims, self.n_dims, name)
-
-    def _padded_inputs(self, x: ArrayLike, dims: np.ndarray) -> tuple[np.ndarray, int]:
-        x = self._inputs(x, dims)
-        X = np.zeros((_data.padded_len(x.shape[0], self.max_duration_), dims.size))
-        X[: x.shape[0]] = x
-        return X, x.shape[0]
+    def _inputs(self, x: ArrayLike, dims: np.ndarray) -> np.ndarray:
+        return _data.check_inputs(x, dims, self.n_dims)
 
     def _marginal(self, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = self.params_
         return p.means[:, dims], p.covs[:, dims][:, :, dims]
+
+    def _filter_args(self, x: ArrayLike, dims: np.ndarray) -> tuple[list, int]:
+        """Arguments of the filtering kernels (chain, durations, marginal on dims, padded x)."""
+        x = self._inputs(x, dims)
+        X = np.zeros((_data.padded_len(x.shape[0], self.max_duration_), dims.size))
+        X[: x.shape[0]] = x
+        p = self.params_
+        chain = (p.init, p.trans, p.dur_mean, p.dur_var, *self._marginal(dims), X)
+        return [jnp.asarray(v) for v in chain], x.shape[0]
 
     def forward(self, x: ArrayLike, dims: ArrayLike) -> np.ndarray:
         """Filtered state probabilities ``h_t(i) = P(s_t = i | x_1..x_t)`` from the columns
@@ -398,16 +379,9 @@ class HSMM:
         """
         self._check_fitted()
         dims = self._dims(dims)
-        X, T = self._padded_inputs(x, dims)
-        p = self.params_
         with x64():
-            h = ops.forward_h(
-                *(jnp.asarray(v) for v in (p.init, p.trans, p.dur_mean, p.dur_var)),
-                *(jnp.asarray(v) for v in self._marginal(dims)),
-                jnp.asarray(X),
-                d_max=self.max_duration_,
-                backend=self._backend(),
-            )
+            args, T = self._filter_args(x, dims)
+            h = ops.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
             h = np.array(h[:T], dtype=np.float64)
         bad = ~np.isfinite(h).all(axis=1)
         if bad.any():
@@ -424,20 +398,21 @@ class HSMM:
         at its last sample, method.md §3), from the columns ``dims``: the normalised
         segment-end forward variable at T. Unlike ``forward(x, dims)[-1]`` (the filtered state
         of a sequence that may go on), this is the smoothed state at the end.
+
+        Parameters
+        ----------
+        x : (T, D) full rows or (T, len(dims)) restricted to ``dims``.
+        dims : column indices the emissions are marginalised to.
+
+        Returns
+        -------
+        (K,) probabilities summing to one.
         """
         self._check_fitted()
         dims = self._dims(dims)
-        X, T = self._padded_inputs(x, dims)
-        p = self.params_
         with x64():
-            a = ops.end_state_prob(
-                *(jnp.asarray(v) for v in (p.init, p.trans, p.dur_mean, p.dur_var)),
-                *(jnp.asarray(v) for v in self._marginal(dims)),
-                jnp.asarray(X),
-                T,
-                d_max=self.max_duration_,
-                backend=self._backend(),
-            )
+            args, T = self._filter_args(x, dims)
+            a = ops.end_state_prob(*args, T, d_max=self.max_duration_, backend=self._backend())
             a = np.array(a, dtype=np.float64)
         if not np.all(np.isfinite(a)):
             raise ValueError(
@@ -472,11 +447,18 @@ class HSMM:
             log_gaussian(x, *self._marginal(dims)), log_init, log_trans, log_dur
         )
 
-    # ---------------------------------------------------------------------------------------
-    # online reproduction and regression
-    # ---------------------------------------------------------------------------------------
+    # --- online reproduction and regression -----------------------------------------------
     def filter(self, dims: ArrayLike) -> HSMMFilter:
-        """Online filter on ``dims``: ``f.step(x_t) -> h_t`` (the same numbers as forward)."""
+        """Online filter on ``dims``: ``f.step(x_t) -> h_t`` (the same numbers as forward).
+
+        Parameters
+        ----------
+        dims : column indices the filter reads.
+
+        Returns
+        -------
+        :class:`hsmmgmr.models.online.HSMMFilter`
+        """
         self._check_fitted()
         return HSMMFilter(self, self._dims(dims))
 
@@ -485,8 +467,15 @@ class HSMM:
     ) -> OnlineRegressor:
         """Online filter + GMR: ``r.step(x_t) -> y*_t`` (optionally ``return_cov``).
 
-        ``contracting``: the outputs are the velocity of the inputs; use
-        :func:`hsmmgmr.models.gmr.contracting_factors` (every state's field contracting).
+        Parameters
+        ----------
+        in_dims, out_dims : disjoint column indices.
+        contracting : the outputs are the velocity of the inputs; use
+            :func:`hsmmgmr.models.gmr.contracting_factors` (every state's field contracting).
+
+        Returns
+        -------
+        :class:`hsmmgmr.models.online.OnlineRegressor`
         """
         self._check_fitted()
         return OnlineRegressor(
@@ -538,7 +527,12 @@ class HSMM:
             return HSMMTables(*(np.array(a, dtype=np.float64) for a in t))
 
     def duration_pmf(self) -> np.ndarray:
-        """(d_max, K) duration pmf ``p_i(d)``, row d-1."""
+        """Duration pmf.
+
+        Returns
+        -------
+        (d_max, K) ``p_i(d)``, row d-1.
+        """
         self._check_fitted()
         p = self.params_
         d = np.arange(1, self.max_duration_ + 1)[:, None]
@@ -547,9 +541,7 @@ class HSMM:
         e = np.exp(lg)
         return e / e.sum(0)
 
-    # ---------------------------------------------------------------------------------------
-    # sampling
-    # ---------------------------------------------------------------------------------------
+    # --- sampling -------------------------------------------------------------------------
     def sample(
         self,
         n: int = 1,
@@ -557,12 +549,8 @@ class HSMM:
         n_segments: int | None = None,
         length: int | None = None,
     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Draw ``n`` sequences from the generative model (:func:`._sampling.sample_sequences`).
-
-        Each sequence is a chain of segments: ``s_1 ~ pi``, ``s_{k+1} ~ A[s_k]``, durations from
-        the discretised pmf. By default ``n_segments = K`` segments are drawn and the sequence
-        ends with the last one (segment-end convention). With ``length`` the chain runs until it
-        covers ``length`` samples and is cut there.
+        """Draw ``n`` sequences of ``n_segments`` (default K) segments, the last one ending the
+        sequence, or of ``length`` samples (:func:`._sampling.sample_sequences`).
 
         Returns
         -------
@@ -574,12 +562,14 @@ class HSMM:
             self.params_, self.duration_pmf(), int(n), np.random.default_rng(rng), nseg, length
         )
 
-    # ---------------------------------------------------------------------------------------
-    # persistence
-    # ---------------------------------------------------------------------------------------
+    # --- persistence ----------------------------------------------------------------------
     def save(self, path: str | PathLike) -> None:
-        """Save to one ``.npz`` (format ``hsmmgmr.models.HSMM``, version 1, :mod:`._hsmm_io`):
-        the parameters, d_max and the settings."""
+        """Save to one ``.npz`` (format ``hsmmgmr.models.HSMM``, version 1, :mod:`._hsmm_io`).
+
+        Parameters
+        ----------
+        path : the file; it holds the parameters, d_max and the settings.
+        """
         self._check_fitted()
         settings = {k: getattr(self, k) for k in _SAVED}
         _hsmm_io.write(path, self.params_, self.max_duration_, settings)
@@ -588,7 +578,14 @@ class HSMM:
     def load(cls, path: str | PathLike) -> HSMM:
         """Load a model saved by :meth:`save`; ValueError if the file is not one or too new.
 
-        Files written before a setting existed load with its default (``backend="auto"``).
+        Parameters
+        ----------
+        path : an ``.npz`` written by :meth:`save`; a setting missing from an older file takes
+            its default (``backend="auto"``).
+
+        Returns
+        -------
+        HSMM, fitted.
         """
         params, d_max, kw = _hsmm_io.read(path)
         try:

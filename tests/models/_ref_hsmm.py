@@ -8,6 +8,10 @@
   ``start_0 = pi`` and ``start_u(i) = sum_j alpha_u(j) A[j, i]``, in log-space, O(T^2 K); with
   ``survival=True`` it returns the filtered state probability of §4,
   ``h_t(i) ∝ sum_d start_{t-d}(i) S_i(d) prod N(x_s)``, ``S_i(d) = sum_{d' >= d} p_i(d')``.
+* :func:`forward_scan` is the per-step scaled forward recursion of
+  ``hsmmgmr/models/_hsmm_ops.py`` (the ``F_t`` shift recursion of its docstring) in plain
+  ``lax.scan`` form: the reference the blocked JAX kernel and the compiled kernel are checked
+  against step by step (it reads the package's duration tables, nothing else).
 * :func:`brute_force_filtered` enumerates every right-censored segmentation of 1..t (the last
   segment still running at t, so it lasts AT LEAST its observed length: weight ``S(d)``) and
   sums them per state of the last segment: ``P(s_t = i | x_1..x_t)`` from the definition.
@@ -17,7 +21,9 @@ from __future__ import annotations
 
 import itertools
 
+import jax.numpy as jnp
 import numpy as np
+from jax import lax
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
@@ -203,3 +209,58 @@ def naive_posteriors(x, pi, A, mu_d, var_d, means, covs, d_max):
     for t in range(1, T):
         xi += np.exp(la[t][:, None] + lA + lbs[t][None, :] - logL)
     return logL, gamma, init, xi, dur
+
+
+_CLIP = 700.0  # as in _hsmm_ops: exp(700) stays finite
+
+
+def forward_scan(tab, logb):
+    """Per-step scaled forward pass over one sequence (run under ``x64()``).
+
+    Parameters
+    ----------
+    tab : ``HSMMTables`` (``_hsmm_ops.make_tables``); logb : (T, K) log-emissions.
+
+    Returns
+    -------
+    alpha : (T, K) ``alpha_t / p(z_{1:t})`` (row t-1 is time t).
+    ell : (T,) ``log p(z_t | z_{1:t-1})``.
+    occ : (T, K) filtered occupancy ``P(state i at t | z_{1:t})``.
+    """
+
+    def step(carry, lb):
+        F, s_prev = carry
+        shifted = jnp.concatenate([s_prev[None, :], F[:-1] * tab.cont], axis=0)
+        pred = jnp.sum(shifted, axis=0)
+        m = jnp.max(lb + jnp.log(pred))
+        m = jnp.where(jnp.isfinite(m), m, jnp.max(lb))
+        bt = jnp.exp(jnp.minimum(lb - m, _CLIP))
+        c = jnp.dot(pred, bt)  # >= 1 unless no mass is left (K = 1 with T > d_max)
+        w = jnp.where(c > 0, bt / jnp.where(c > 0, c, 1.0), 0.0)
+        Fn = shifted * w
+        alpha = jnp.sum(tab.hazard * Fn, axis=0)
+        return (Fn, alpha @ tab.trans), (alpha, jnp.log(c) + m, pred * w)
+
+    Dm, K = tab.pmf.shape
+    F0 = jnp.zeros((Dm, K), dtype=logb.dtype)
+    _, (alpha, ell, occ) = lax.scan(step, (F0, tab.init), logb)
+    return alpha, ell, occ
+
+
+def brute_force_viterbi(x, pi, A, mu_d, var_d, means, covs, d_max):
+    """(log prob, states, durations) of the most likely segmentation of 1..T (last segment
+    ending exactly at T), by enumerating every segmentation (:func:`_segmentations`)."""
+    x = np.atleast_2d(x)
+    T = x.shape[0]
+    K = len(pi)
+    lb = log_emissions(x, means, covs)
+    lp = duration_log_pmf(mu_d, var_d, d_max)
+    with np.errstate(divide="ignore"):
+        lpi, lA = np.log(pi), np.log(A)
+    return max(
+        (
+            (_segmentation_logp(st, du, lpi, lA, lb, lp, lp), st, du)
+            for st, du in _segmentations(T, K, d_max)
+        ),
+        key=lambda r: r[0],
+    )
