@@ -130,7 +130,7 @@ class StudyConfig:
     quick: bool = False
     figures: bool = True
     reference: str = "auto"  # what the velocity model learns (Skill.fit)
-    jobs: int = 0  # worker processes for the rollouts; 0: one per CPU core (at most 4)
+    jobs: int = 1  # worker processes for the rollouts; 0: one per CPU core
     extra: dict = field(default_factory=dict)
 
     @property
@@ -580,7 +580,7 @@ def _run_jobs(jobs: list[dict], state: dict, n_jobs: int, tag: str, t_start: flo
 def _n_jobs(cfg: StudyConfig) -> int:
     if cfg.jobs and cfg.jobs > 0:
         return int(cfg.jobs)
-    return max(1, min(4, os.cpu_count() or 1))
+    return max(1, os.cpu_count() or 1)
 
 
 def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
@@ -948,7 +948,13 @@ def main_for(task: str, argv=None) -> int:
         help="comma-separated seeds, pooled with paired exact tests (default 0,1)",
     )
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (default 20)")
-    ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: CPU cores)")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="worker processes for the rollouts (default 1; 0: one per CPU core); the results "
+        "are the same for every value",
+    )
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 demos, 2 trials)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--no-sweep", action="store_true", help="skip condition 1's gain sweep")
