@@ -130,12 +130,12 @@ def fit_dmp(train):
 
 
 @functools.cache
-def _forward_scan_jit():
+def _forward_jit(B: int):
     import jax
 
     from hsmmgmr.models import _hsmm_ops as ops
 
-    return jax.jit(ops.forward_scan)
+    return jax.jit(functools.partial(ops.forward_blocked, B=B, with_occ=False))
 
 
 def segment_end_h(m, x, dims) -> np.ndarray:
@@ -154,7 +154,10 @@ def segment_end_h(m, x, dims) -> np.ndarray:
         pj = HSMMParams(*(jnp.asarray(a) for a in (*p[:4], *marg)))
         tab = ops.make_tables(pj, m.max_duration_)
         lb = ops.gaussian_logpdf(jnp.asarray(x[:, dims]), pj.means, pj.covs)
-        alpha = np.asarray(_forward_scan_jit()(tab, lb)[0], dtype=np.float64)
+        B = ops.forward_block_size(m.max_duration_)
+        T = lb.shape[0]
+        lb = jnp.pad(lb, ((0, -T % B), (0, 0)))  # padded rows never feed back into rows < T
+        alpha = np.asarray(_forward_jit(B)(tab, lb[None])[0][0, :T], dtype=np.float64)
     return alpha / alpha.sum(1, keepdims=True)
 
 

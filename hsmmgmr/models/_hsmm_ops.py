@@ -131,40 +131,6 @@ def gaussian_logpdf(z, means, covs):
 # --------------------------------------------------------------------------------------------
 # Forward
 # --------------------------------------------------------------------------------------------
-def _forward_step(tab: HSMMTables, carry, lb):
-    F, s_prev = carry
-    shifted = jnp.concatenate([s_prev[None, :], F[:-1] * tab.cont], axis=0)
-    pred = jnp.sum(shifted, axis=0)
-    m = jnp.max(lb + jnp.log(pred))
-    m = jnp.where(jnp.isfinite(m), m, jnp.max(lb))
-    bt = jnp.exp(jnp.minimum(lb - m, _CLIP))
-    c = jnp.dot(pred, bt)  # >= 1 unless no mass is left (K = 1 with T > d_max)
-    w = jnp.where(c > 0, bt / jnp.where(c > 0, c, 1.0), 0.0)
-    Fn = shifted * w
-    alpha = jnp.sum(tab.hazard * Fn, axis=0)
-    s = alpha @ tab.trans
-    return (Fn, s), (alpha, jnp.log(c) + m, pred * w)
-
-
-def forward_scan(tab: HSMMTables, logb):
-    """Per-step scaled forward pass over one sequence (reference for the blocked kernel).
-
-    Parameters
-    ----------
-    tab : tables; logb : (T, K) log-emissions (padded rows are harmless: they never feed back).
-
-    Returns
-    -------
-    alpha : (T, K) ``alpha_t / (p(z_{1:t}))`` (row t-1 is time t).
-    ell : (T,) ``log p(z_t | z_{1:t-1})``.
-    occ : (T, K) filtered occupancy ``P(state i at t | z_{1:t})``.
-    """
-    Dm, K = tab.pmf.shape
-    F0 = jnp.zeros((Dm, K), dtype=logb.dtype)
-    _, (alpha, ell, occ) = lax.scan(partial(_forward_step, tab), (F0, tab.init), logb)
-    return alpha, ell, occ
-
-
 # --------------------------------------------------------------------------------------------
 # Blocked recursions (what the EM and the batch forward use)
 # --------------------------------------------------------------------------------------------
@@ -274,15 +240,22 @@ def forward_blocked(tab: HSMMTables, logb, B: int, with_occ: bool = True):
     return alpha, ell, occ
 
 
-def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, lam, logL, B: int):
+def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, ell, lsa, B: int):
     """Blocked backward pass + expected statistics.
 
     logb (M, T, K) (row t = time t+1), lengths (M,), s_hat (M, T, K) start weights at
-    boundaries t = 0..T-1, lam (M, T) forward log-scales Lambda_t, logL (M,).
+    boundaries t = 0..T-1, ell (M, T) forward log-scales ``log p(z_t | z_{1:t-1})`` (0 on
+    padded rows), lsa (M,) ``log sum_i alpha_T(i)`` of the scaled forward variable at the end.
     Returns u (M, T, K) = beta*_t w_t, v (M, T, K) = beta_t w_t and dur (3, K), the moments
     ``sum_d d^k N_i(d)`` (k = 0, 1, 2) of the expected segment-duration counts, summed over
     demonstrations (the discretised-Gaussian M-step needs nothing else); ``w_t = exp(Lambda_t +
     Omega_t - log L)`` puts forward x backward on the posterior scale.
+
+    ``Lambda_t = sum_{s<t} ell_s``, the backward log-scale ``Omega_t`` and ``log L`` are each of
+    the size of ``log L`` (1e4 on the standard workload): formed apart, their sum would lose
+    ``eps |log L|`` (1e-12 relative in every posterior). Since ``log L - Lambda_t = sum_{s>=t}
+    ell_s + lsa``, the exponent is carried instead as ``Omega_t - sum_{s>=t} ell_s``, whose
+    per-step increments and size stay O(1).
 
     The contribution of the segments that end beyond the block (``old`` part) to the duration
     moments is ``sum_tau g_tau sum_e H(e) (e + tau)^k p(e + tau)``, obtained from the same block
@@ -312,23 +285,23 @@ def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, lam, logL, B: int):
         blk(bt_all),
         mB_all.reshape(M, nb, B).transpose(1, 2, 0),
         blk(s_hat),
-        lam.reshape(M, nb, B).transpose(1, 2, 0),
+        ell.reshape(M, nb, B).transpose(1, 2, 0),
         jnp.broadcast_to(jnp.arange(T).reshape(nb, B)[:, :, None], (nb, B, M)),
     )
     Hs_init = jnp.zeros((K, M, B), dt).at[..., 0].set(1.0)
     H_end = jnp.zeros((K, M, Dm), dt).at[..., 0].set(1.0)
-    finite = jnp.isfinite(logL)
+    finite = jnp.isfinite(lsa) & jnp.isfinite(jnp.sum(ell, axis=1))
 
     def inner(c, x):
-        Hs, P, om, Ns = c  # Hs (K, M, B), P (K, M), om (M,), Ns (K, M, B)
-        bt, mB, s_t, lam_t, t, hold = x
+        Hs, P, om, Ns = c  # Hs (K, M, B), P (K, M), om (M,) Omega - sum ell, Ns (K, M, B)
+        bt, mB, s_t, ell_t, t, hold = x
         # a sequence ending inside the block (not at its right edge, which the block-level
         # reset handles) restarts the backward pass here: H_{T_m} = [1, 0, ...]
         reset = (t + 1 == lengths) & ((t + 1) % B != 0)
         Hs = jnp.where(reset[None, :, None], Hs_init, Hs)
         P = jnp.where(reset[None, :], 0.0, P)
         om = jnp.where(reset, 0.0, om)
-        om_t = om + mB
+        om_t = om + (mB - ell_t)
         P_t = P * bt
         # in-block ends (lags 1..B; the last one is always 0, kept for symmetry)
         Q = Hs * bt[..., None]
@@ -336,7 +309,7 @@ def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, lam, logL, B: int):
         beta = A @ bstar
         Hn = jnp.concatenate([beta[..., None], Q[..., : B - 1]], axis=-1)
         valid = (t < lengths) & finite
-        lw = jnp.where(valid, lam_t + om_t - logL, -jnp.inf)
+        lw = jnp.where(valid, om_t - lsa, -jnp.inf)
         w = jnp.exp(jnp.minimum(lw, _CLIP))[None, :]
         coef = s_t * w
         Ns = Ns + coef[..., None] * Q
@@ -344,7 +317,7 @@ def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, lam, logL, B: int):
 
     def block(c, x):
         Hh, Om, Ns, Nold = c
-        bt, mB, s_t, lam_t, t = x
+        bt, mB, s_t, ell_t, t = x
         edge = t[B - 1] + 1 == lengths  # sequence ends exactly at this block's right edge
         Hh = jnp.where(edge[None, :, None], H_end, Hh)
         Om = jnp.where(edge, 0.0, Om)
@@ -354,7 +327,7 @@ def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, lam, logL, B: int):
         h0, h1, h2 = h3[:B], h3[B : 2 * B], h3[2 * B :]
         init = (jnp.zeros((K, M, B), dt), jnp.ones((K, M), dt), Om, Ns)
         (Hs, P, om, Ns), (u, v, g) = lax.scan(
-            inner, init, (bt, mB, s_t, lam_t, t, h0[::-1]), reverse=True
+            inner, init, (bt, mB, s_t, ell_t, t, h0[::-1]), reverse=True
         )
         g = g[::-1]  # indexed by tau - 1
         Nold = Nold + jnp.stack(
@@ -399,19 +372,17 @@ def estep_batch(tab: HSMMTables, logb, lengths, B: int):
     valid = idx[None, :] < lengths[:, None]
     alpha, ell, _ = forward_blocked(tab, logb, B // 2 if B == BLOCK else B, with_occ=False)
     ell = jnp.where(valid, ell, 0.0)
-    cum = jnp.cumsum(ell, axis=1)
-    lam = jnp.concatenate([jnp.zeros((M, 1), ell.dtype), cum[:, :-1]], axis=1)
     last = lengths - 1
     a_end = jnp.take_along_axis(alpha, last[:, None, None], axis=1)[:, 0]
-    lam_T = jnp.take_along_axis(cum, last[:, None], axis=1)[:, 0]
-    logL = lam_T + jnp.log(jnp.sum(a_end, axis=-1))
+    lsa = jnp.log(jnp.sum(a_end, axis=-1))
+    logL = jnp.sum(ell, axis=1) + lsa
     s_hat = jnp.concatenate(
         [jnp.broadcast_to(tab.init, (M, 1, K)), alpha[:, :-1] @ tab.trans], axis=1
     )
-    u, v, dur = backward_blocked(tab, logb, lengths, s_hat, lam, logL, B)
+    u, v, dur = backward_blocked(tab, logb, lengths, s_hat, ell, lsa, B)
     start_at = s_hat * u
     v_next = jnp.concatenate([v[:, 1:], jnp.zeros((M, 1, K), v.dtype)], axis=1)
-    endw = jnp.exp(jnp.minimum(lam_T - logL, _CLIP))
+    endw = jnp.exp(jnp.minimum(-lsa, _CLIP))  # beta_T = 1 on the posterior scale
     v_next = jnp.where((idx[None, :] == last[:, None])[..., None], endw[:, None, None], v_next)
     end_at = jnp.where(valid[..., None], alpha * v_next, 0.0)
     gamma = jnp.cumsum(start_at, axis=1) - jnp.cumsum(end_at, axis=1) + end_at
@@ -567,12 +538,34 @@ def mstep(
     return HSMMParams(pi, A, dmu, dvar, mu, cov)
 
 
-def _estep_all(params: HSMMParams, Z, lengths, d_max: int):
+def _forward(tab: HSMMTables, logb, d_max: int, backend: str, with_occ: bool):
+    """(alpha, ell, occ) of padded logb (M, T, K) by the chosen backend (occ None unless
+    ``with_occ`` for "jax"; the compiled kernel always returns it)."""
+    if backend == "ffi":
+        return _ffi.forward(logb, tab.init, tab.trans, tab.hazard, tab.cont)
+    return forward_blocked(tab, logb, forward_block_size(d_max), with_occ=with_occ)
+
+
+def _estep_ffi(tab: HSMMTables, logb, lengths):
+    """:func:`estep_batch` through the compiled kernel (one call per pass)."""
+    alpha, ell, _ = _ffi.forward(logb, tab.init, tab.trans, tab.hazard, tab.cont)
+    logL, gamma, u0, xi_raw, dur = _ffi.backward(
+        logb, lengths, alpha, ell, tab.init, tab.trans, tab.pmf
+    )
+    init = tab.init * jnp.sum(u0, axis=0)
+    xi = tab.trans * jnp.sum(xi_raw, axis=0)
+    return logL, gamma, init, xi, jnp.sum(dur, axis=0)
+
+
+def _estep_all(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
     tab = make_tables(params, d_max)
     T = Z.shape[1]
     mask = (jnp.arange(T)[None, :] < lengths[:, None]).astype(Z.dtype)
     logb = gaussian_logpdf(Z, params.means, params.covs) * mask[..., None]
-    logL, gamma, init, xi, dur = estep_batch(tab, logb, lengths, block_size(d_max))
+    if backend == "ffi":
+        logL, gamma, init, xi, dur = _estep_ffi(tab, logb, lengths)
+    else:
+        logL, gamma, init, xi, dur = estep_batch(tab, logb, lengths, block_size(d_max))
     return logL, gamma, init, xi, dur, mask
 
 
@@ -589,7 +582,7 @@ def em_step(
 ):
     """One EM iteration: returns (new params, per-demo log-likelihood of the OLD params)."""
     _check_backend(backend)
-    logL, gamma, init, xi, dur, mask = _estep_all(params, Z, lengths, d_max)
+    logL, gamma, init, xi, dur, mask = _estep_all(params, Z, lengths, d_max, backend)
     new = mstep(params, Z, mask, gamma, init, xi, dur, reg_diag, min_dur_var, d_max, floor)
     return new, logL
 
@@ -598,7 +591,7 @@ def em_step(
 def estep(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
     """E-step only (for tests): logL (M,), gamma (M, T, K), init, xi, dur."""
     _check_backend(backend)
-    logL, gamma, init, xi, dur, _ = _estep_all(params, Z, lengths, d_max)
+    logL, gamma, init, xi, dur, _ = _estep_all(params, Z, lengths, d_max, backend)
     return logL, gamma, init, xi, dur
 
 
@@ -610,7 +603,7 @@ def loglik(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
     T = Z.shape[1]
     valid = jnp.arange(T)[None, :] < lengths[:, None]
     logb = gaussian_logpdf(Z, params.means, params.covs) * valid[..., None]
-    alpha, ell, _ = forward_blocked(tab, logb, forward_block_size(d_max), with_occ=False)
+    alpha, ell, _ = _forward(tab, logb, d_max, backend, with_occ=False)
     lam = jnp.sum(jnp.where(valid, ell, 0.0), axis=1)
     a_end = jnp.take_along_axis(alpha, (lengths - 1)[:, None, None], axis=1)[:, 0]
     return lam + jnp.log(jnp.sum(a_end, axis=-1))
@@ -626,7 +619,7 @@ def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int, backen
     params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
     tab = make_tables(params, d_max)
     logb = gaussian_logpdf(X, means, covs)[None]
-    _, _, occ = forward_blocked(tab, logb, forward_block_size(d_max))
+    _, _, occ = _forward(tab, logb, d_max, backend, with_occ=True)
     occ = occ[0]
     tot = jnp.sum(occ, axis=1, keepdims=True)
     return jnp.where(tot > 0, occ / jnp.where(tot > 0, tot, 1.0), jnp.nan)
@@ -642,7 +635,7 @@ def end_state_prob(
     params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
     tab = make_tables(params, d_max)
     logb = gaussian_logpdf(X, means, covs)[None]
-    alpha, _, _ = forward_blocked(tab, logb, forward_block_size(d_max), with_occ=False)
+    alpha, _, _ = _forward(tab, logb, d_max, backend, with_occ=False)
     a = alpha[0, length - 1]
     return a / jnp.sum(a)
 

@@ -16,6 +16,7 @@ from hsmmgmr.models.hsmm import _pad
 from tests.models._ref_hsmm import (
     brute_force_filtered,
     brute_force_loglik,
+    forward_scan,
     naive_forward,
     naive_posteriors,
     random_params,
@@ -149,7 +150,7 @@ def test_blocked_forward_equals_per_step_reference():
         pj = HSMMParams(*(jnp.asarray(a) for a in par))
         tab = ops.make_tables(pj, d_max)
         lb = ops.gaussian_logpdf(jnp.asarray(x), pj.means, pj.covs)
-        a1, e1, o1 = (np.asarray(v) for v in ops.forward_scan(tab, lb))
+        a1, e1, o1 = (np.asarray(v) for v in forward_scan(tab, lb))
         a2, e2, o2 = (np.asarray(v)[0] for v in ops.forward_blocked(tab, lb[None], 25))
     np.testing.assert_allclose(a2, a1, rtol=1e-11, atol=1e-300)
     np.testing.assert_allclose(e2, e1, rtol=1e-11, atol=1e-12)

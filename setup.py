@@ -1,0 +1,96 @@
+"""Build of the optional compiled HSMM kernel (``csrc/hsmm_kernel.cc``: XLA FFI custom calls).
+
+Everything else about the package is declared in pyproject.toml. The kernel is one C++17 file
+with no dependency but the XLA FFI headers, which ship with jaxlib (``jax.ffi.include_dir()``;
+jaxlib is a build requirement, so they are found in pip's isolated build environment). It is
+optional: without a C++17 compiler, without the headers, or if the compilation fails, the
+install still succeeds with a warning and ``hsmmgmr.models._ffi.status()`` says that the
+pure-JAX kernels are in use.
+
+Set ``HSMMGMR_NO_EXTENSION=1`` to skip the build.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.util
+import os
+import sys
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+EXT_NAME = "hsmmgmr.models._hsmm_kernel"
+
+
+def _warn(msg: str) -> None:
+    print(f"hsmmgmr: {msg}; the pure-JAX HSMM kernels will be used", file=sys.stderr)
+
+
+def _jaxlib_include() -> tuple[str | None, str]:
+    """(include dir of jaxlib's XLA FFI headers or None, jaxlib version) without importing jax."""
+    spec = importlib.util.find_spec("jaxlib")
+    if spec is None or not spec.submodule_search_locations:
+        return None, "none"
+    inc = os.path.join(list(spec.submodule_search_locations)[0], "include")
+    try:
+        version = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown"
+    ok = os.path.isfile(os.path.join(inc, "xla", "ffi", "api", "ffi.h"))
+    return (inc if ok else None), version
+
+
+class OptionalBuildExt(build_ext):
+    """build_ext whose failure (no compiler, compile error) is a warning, not an error."""
+
+    def build_extensions(self) -> None:
+        unix = self.compiler.compiler_type != "msvc"
+        for ext in self.extensions:
+            if unix:
+                # -fopenmp-simd: vectorised reductions from `omp simd` without the OpenMP
+                # runtime; hidden visibility: only PyInit is exported
+                ext.extra_compile_args = ["-std=c++17", "-O3", "-fopenmp-simd"]
+                ext.extra_compile_args += ["-fvisibility=hidden", "-Wno-attributes"]
+                # jaxlib's headers as system headers: their warnings are not ours
+                for inc in ext.include_dirs:
+                    ext.extra_compile_args += ["-isystem", inc]
+                ext.include_dirs = []
+            else:
+                ext.extra_compile_args = ["/std:c++17", "/O2"]
+        super().build_extensions()
+
+    def run(self) -> None:
+        try:
+            super().run()
+        except Exception as exc:  # noqa: BLE001 - any build failure falls back to pure JAX
+            _warn(f"the compiled HSMM kernel was not built ({type(exc).__name__}: {exc})")
+
+    def build_extension(self, ext: Extension) -> None:
+        try:
+            super().build_extension(ext)
+        except Exception as exc:  # noqa: BLE001
+            _warn(f"compiling {ext.name} failed ({type(exc).__name__}: {exc})")
+
+
+def _extensions() -> list[Extension]:
+    if os.environ.get("HSMMGMR_NO_EXTENSION", "") not in ("", "0"):
+        _warn("HSMMGMR_NO_EXTENSION is set, the compiled HSMM kernel is not built")
+        return []
+    inc, version = _jaxlib_include()
+    if inc is None:
+        _warn("jaxlib's XLA FFI headers were not found at build time")
+        return []
+    return [
+        Extension(
+            EXT_NAME,
+            sources=["csrc/hsmm_kernel.cc"],
+            include_dirs=[inc],
+            define_macros=[("HSMMGMR_JAXLIB_VERSION", f'"{version}"')],
+            language="c++",
+            optional=True,
+        )
+    ]
+
+
+setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})
