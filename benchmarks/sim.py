@@ -5,7 +5,9 @@
 For each scene (bare Panda, button, box) and each damping design ("eigen", "diagonal") it runs
 a scripted contact rollout at 1 kHz (approach, press the button with 12 N / push the box with
 20 N, hold) through :func:`hsmmgmr.robots.rollout.rollout`, and reports the real-time factor
-(simulated s per wall-clock s; best of ``--repeats``) and the cost per 1 ms step. The bare
+(simulated s per wall-clock s; best of ``--repeats``), the cost per 1 ms step, and the same
+factor in CPU time of this process (``time.process_time``; on a machine shared with other jobs
+it is less inflated by waiting for a core than the wall-clock one). The bare
 scene is the arm alone (``Panda.mj_model``), timed with ``mj_step`` only and with the eq. (22)
 controller (``ImpedanceController.tick``) from MuJoCo's M(q)/bias. Further button rows:
 
@@ -95,10 +97,10 @@ def bench_task(
 ):
     scene = make_scene(task, panda, armature=armature)
     pol = contact_script(panda, task, k, duration, k_ramp)
-    best = np.inf
+    best = cpu = np.inf
     log = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         log = rollout(
             task,
             pol,
@@ -108,7 +110,8 @@ def bench_task(
             perturbation=perturbation,
         )
         best = min(best, time.perf_counter() - t0)
-    return duration / best, best / (duration / 1e-3) * 1e6, log
+        cpu = min(cpu, time.process_time() - c0)
+    return duration / best, best / (duration / 1e-3) * 1e6, duration / cpu, log
 
 
 def bench_mujoco_only(task, k, duration: float, repeats: int, panda: Panda):
@@ -118,16 +121,17 @@ def bench_mujoco_only(task, k, duration: float, repeats: int, panda: Panda):
     taus = rollout(task, pol, duration=duration, scene=scene, log_dt=scene.dt).tau
     m, d = scene.model, scene.data
     applied = d.qfrc_applied[:7]
-    best = np.inf
+    best = cpu = np.inf
     for _ in range(repeats):
         scene.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for tau in taus:
             mujoco.mj_step1(m, d)
             applied[:] = tau
             mujoco.mj_step2(m, d)
         best = min(best, time.perf_counter() - t0)
-    return duration / best, best / len(taus) * 1e6
+        cpu = min(cpu, time.process_time() - c0)
+    return duration / best, best / len(taus) * 1e6, duration / cpu
 
 
 def bench_bare(duration: float, repeats: int, panda: Panda, with_controller: bool):
@@ -139,12 +143,12 @@ def bench_bare(duration: float, repeats: int, panda: Panda, with_controller: boo
     zero = np.zeros(7)
     M = np.zeros((7, 7))
     n = round(duration / m.opt.timestep)
-    best = np.inf
+    best = cpu = np.inf
     for _ in range(repeats):
         mujoco.mj_resetData(m, d)
         d.qpos[:] = q_ref + 0.05
         ctrl.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             if with_controller:
                 mujoco.mj_step1(m, d)
@@ -154,7 +158,8 @@ def bench_bare(duration: float, repeats: int, panda: Panda, with_controller: boo
             else:
                 mujoco.mj_step(m, d)
         best = min(best, time.perf_counter() - t0)
-    return duration / best, best / n * 1e6
+        cpu = min(cpu, time.process_time() - c0)
+    return duration / best, best / n * 1e6, duration / cpu
 
 
 def _outcome(log) -> str:
@@ -177,10 +182,11 @@ def main(argv=None) -> None:
         f"load {os.getloadavg()[0]:.2f}"
     )
     print(f"# {dur:g} s simulated per run at 1 kHz, best of {rep}")
-    print(f"{'scene':<8} {'controller':<26} {'x real time':>11} {'us/step':>8}  outcome")
+    head = f"{'scene':<8} {'controller':<26} {'x real time':>11} {'us/step':>8} {'x (CPU)':>8}"
+    print(head + "  outcome")
 
-    def row(scene: str, label: str, rt: float, us: float, outcome: str = "") -> None:
-        print(f"{scene:<8} {label:<26} {rt:11.1f} {us:8.1f}  {outcome}", flush=True)
+    def row(scene: str, label: str, rt: float, us: float, rt_cpu: float, outcome: str = "") -> None:
+        print(f"{scene:<8} {label:<26} {rt:11.1f} {us:8.1f} {rt_cpu:8.1f}  {outcome}", flush=True)
 
     row("bare", "none (mj_step)", *bench_bare(dur, rep, panda, with_controller=False))
     row("bare", "eigen (tick loop)", *bench_bare(dur, rep, panda, with_controller=True))
@@ -189,8 +195,8 @@ def main(argv=None) -> None:
     for task, k in ((button, K_MAX_BUTTON), (BoxTask(), K_MAX_BOX)):
         name = "button" if task is button else "box"
         for controller in ("eigen", "diagonal"):
-            rt, us, log = bench_task(task, k, controller, dur, rep, panda)
-            row(name, controller + " (rollout)", rt, us, _outcome(log))
+            *times, log = bench_task(task, k, controller, dur, rep, panda)
+            row(name, controller + " (rollout)", *times, _outcome(log))
     fixed = ImpedanceController(panda, "fixed", d_gains=LIBFRANKA_D_GAINS)
     hold = HoldPerturbation(0.1 * dur, 1.0)
     extra = (
@@ -200,8 +206,8 @@ def main(argv=None) -> None:
         ("eigen + 1 s hold", K_MAX_BUTTON, "eigen", {"perturbation": hold}),
     )
     for label, k, controller, kw in extra:
-        rt, us, log = bench_task(button, k, controller, dur, rep, panda, **kw)
-        row("button", label, rt, us, _outcome(log))
+        *times, log = bench_task(button, k, controller, dur, rep, panda, **kw)
+        row("button", label, *times, _outcome(log))
 
 
 if __name__ == "__main__":
