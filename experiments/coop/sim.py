@@ -67,7 +67,7 @@ class SessionConfig:
     move_s: float = 1.0
     # admittance (seed: M 0.2 kg, C 1.0 N s/m, K 0.1 N/m, A 2.0; C changed, see docs)
     adm_mass: float = 0.2
-    adm_damping: float = 30.0
+    adm_damping: float = 45.0
     adm_stiffness: float = 0.1
     adm_gain: float = 2.0
     # person

@@ -8,7 +8,7 @@ from hsmmgmr.robots.admittance import Admittance, admittance_step, step_response
 
 def test_step_response_matches_closed_form():
     # the study's law: M_eff = 0.2 + 2 * 2 / 2 = 2.2 kg, D = 30 N s/m, A = 2, 5 ms step
-    m, d, gain, f, dt = 2.2, 30.0, 2.0, 3.0, 0.005
+    m, d, gain, f, dt = 2.2, 45.0, 2.0, 3.0, 0.005
     adm = Admittance(1, m, d, gain=gain, dt=dt)
     t = np.arange(1, 401) * dt
     x = np.array([adm.step([f])[0] for _ in t])

@@ -129,7 +129,7 @@ def test_robot_loop_follows_the_admittance_closed_form():
 
     cfg = SessionConfig()
     force = 3.0
-    r = robot_step_response(force, 1.0, cfg)
+    r = robot_step_response(force, 1.5, cfg)
     m_eff = cfg.adm_mass + cfg.adm_gain * 0.5 * cfg.task.load_mass
     ref = step_response_1d(r["t"], m_eff, cfg.adm_damping, cfg.adm_gain * force)
     sc = CooperativeScene(load=False)
