@@ -24,6 +24,8 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
+from tqdm import tqdm
+
 from hsmmgmr._validate import positive_int
 from hsmmgmr.exceptions import ConvergenceWarning
 
@@ -106,8 +108,6 @@ class EMMonitor:
         if callable(progress):
             self._sink = progress
         elif progress == "bar" or (progress == "auto" and _stderr_is_terminal()):
-            from tqdm import tqdm  # a dependency; imported here so silent fits never load it
-
             self._bar = tqdm(total=self.n_iter, desc=name, unit="iter", file=sys.stderr)
         else:
             self._sink = lambda line: print(line, file=sys.stderr, flush=True)
