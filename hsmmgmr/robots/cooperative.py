@@ -42,8 +42,8 @@ clock ``s(t) = 1 - exp(-(t_gap + t) / tau)`` (calibration at s = 0; the task sta
 
 1. electrode gain of channel ``i``: ``1 + delta_i s`` with ``delta_i ~ U(-0.3, 0.3)``;
 2. electrode shift / synergy mix: each agonist-antagonist pair is mixed by an angle
-   ``phi s`` with ``phi ~ U(0.1, 0.3)`` rad (electrode picks up ``cos phi`` of its own muscle and
-   ``sin phi`` of its pair);
+   ``phi s`` with ``|phi| ~ U(0.1, 0.3)`` rad (an electrode picks up ``cos(phi s)`` of its own
+   muscle and the base cross-talk -/+ ``sin(phi s)`` of its pair, see :meth:`Drift.mixing`);
 3. coordination: the co-contraction floor rises from ``c0`` by ``kappa s`` (``kappa ~
    U(0.02, 0.06)``), which changes the sEMG without changing the force.
 """
@@ -539,8 +539,10 @@ class Drift:
     def mixing(self, s: float, crosstalk: float) -> FloatArray:
         """Electrode pick-up matrix X (4, 4) at drift level ``s``: ``raw_i = g_i sum_j X_ij ...``.
 
-        Each pair (0, 1) and (2, 3): own muscle ``cos(phi s)``, pair muscle
-        ``sin(phi s) + crosstalk`` (a base cross-talk present at calibration too).
+        Each pair (0, 1) and (2, 3): own muscle ``cos(phi s)``; the first electrode picks up
+        ``crosstalk + sin(phi s)`` of the pair muscle, the second ``|crosstalk - sin(phi s)|``
+        (the shift moves one electrode towards and the other away from the pair muscle;
+        ``crosstalk`` is the base cross-talk, present at calibration too).
         """
         X = np.zeros((4, 4))
         for p, phi in enumerate(self.mix_angle):
