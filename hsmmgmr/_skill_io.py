@@ -33,6 +33,8 @@ _SETTINGS = (
     "reg_covar",
     "trim_rest",
     "contracting",
+    "state_candidates",
+    "selection",
 )
 #: learned arrays: attribute (without the trailing "_") -> required in version 2
 _ARRAYS = (
@@ -165,7 +167,7 @@ def read_skill(cls: type, path: str | Path) -> Any:
         if "lead_range_per_state" not in z.files:
             sk.lead_range_per_state_ = (
                 np.stack([-1.0, 1.0])[:, None, None]
-                * np.tile(sk.offset_max_, (sk.n_states_motion, 1))[None]
+                * np.tile(sk.offset_max_, (sk.motion_model_.n_states, 1))[None]
             )
         for key in ("motion", "stiffness"):
             f = f"var_floor_{key}"

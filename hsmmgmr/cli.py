@@ -25,11 +25,9 @@ an unparsable command line) and one line on stderr naming the problem; never a t
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -111,6 +109,15 @@ def _limits(args):
     return stiffness_limits(args.preset, k_min, k_max)
 
 
+def _states(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer or 'auto', got {text!r}") from None
+
+
 def _read_demos(paths):
     from hsmmgmr.data import expand_demo_paths, read_demos
 
@@ -153,6 +160,7 @@ def _cmd_fit(args) -> int:
     skill = Skill(
         n_states_motion=args.states,
         n_states_stiffness=k2,
+        selection=args.select,
         max_duration=args.max_duration,
         n_iter=args.iter,
         seed=args.seed,
@@ -306,54 +314,10 @@ def _print_guards(acted: dict, outside: bool) -> None:
         )
 
 
-_COMPARE_COLS = (
-    ("success_rate", "success", ".2f"),
-    ("scc", "SCC", ".4f"),
-    ("rmse_position_m", "RMSE pos [m]", ".4f"),
-    ("rmse_stiffness_nm_per_rad", "RMSE k [Nm/rad]", ".3f"),
-    ("rmse_force_n", "RMSE F [N]", ".3f"),
-    ("peak_force_n", "peak F [N]", ".2f"),
-)
-
-
-def _load_results(path: str) -> dict:
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such file")
-    try:
-        data = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("conditions"), dict):
-        raise ValueError(f"{p}: not a results.json of hsmmgmr (no 'conditions' object)")
-    return data
-
-
 def _cmd_compare(args) -> int:
-    runs = [(p, _load_results(p)) for p in args.results]
-    head = f"{'run':<28} {'task':<7} {'cond':>7} {'trials':>6} " + " ".join(
-        f"{h:>15}" for _, h, _ in _COMPARE_COLS
-    )
-    print(head)
-    legend: dict[str, str] = {}
-    for path, data in runs:
-        name = Path(path).parent.name or Path(path).name
-        for cond, c in data["conditions"].items():
-            if not isinstance(c, dict):
-                raise ValueError(f"{path}: condition {cond!r} is not an object")
-            cells = []
-            for key, _, spec in _COMPARE_COLS:
-                v = c.get(key)
-                cells.append(f"{'-' if v is None else format(float(v), spec):>15}")
-            n = c.get("trials")
-            print(
-                f"{name[:28]:<28} {str(data.get('task', '?')):<7} {cond:>7} "
-                f"{'-' if n is None else int(n):>6} " + " ".join(cells)
-            )
-            if c.get("description"):
-                legend.setdefault(str(cond), str(c["description"]))
-    for cond, text in legend.items():
-        print(f"  {cond}: {text}")
+    from hsmmgmr.results import compare_table
+
+    print(compare_table(args.results))
     return 0
 
 
@@ -456,13 +420,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = _common(sub, "fit", help="train the motion and stiffness HSMMs on CSV demonstrations")
     p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
     p.add_argument(
-        "--states", type=int, required=True, metavar="K", help="states of the motion model"
+        "--states",
+        type=_states,
+        required=True,
+        metavar="K",
+        help="states of the motion model, or 'auto': chosen by BIC among 4..20 (see --select)",
     )
     p.add_argument(
         "--states-stiffness",
-        type=int,
+        type=_states,
         metavar="K2",
-        help="states of the stiffness model (default K)",
+        help="states of the stiffness model (default K), or 'auto'",
+    )
+    p.add_argument(
+        "--select",
+        choices=("bic", "heldout"),
+        default="bic",
+        help="criterion of 'auto': BIC, or leave-one-demo-out GMR error (slower)",
     )
     p.add_argument(
         "--max-duration", type=int, metavar="D", help="d_max in samples (default 2.5 T/K)"
@@ -534,7 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _check_counts(args) -> None:
     for name in ("states", "states_stiffness", "max_duration", "iter"):
         v = getattr(args, name, None)
-        if v is not None and v < 1:
+        if v is not None and v != "auto" and v < 1:
             raise _UsageError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
     if getattr(args, "stiffness_from_emg", False) or args.command == "stiffness":
         if (args.calibration_rest is None) != (args.calibration_mvc is None):

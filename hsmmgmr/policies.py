@@ -539,7 +539,7 @@ def make_policy(
     if condition == "2a":
         src = fit_dmp_stiffness(times, ks, n_basis=n_basis)
     else:
-        K = skill.n_states_stiffness if n_components is None else n_components
+        K = skill.stiffness_model_.n_states if n_components is None else n_components
         src = fit_gmm_stiffness(times, ks, n_components=K, seed=seed)
     return ImpedancePolicy(skill, src, horizon=horizon, **policy_options)
 

@@ -54,8 +54,12 @@ class Skill:
 
     Parameters
     ----------
-    n_states_motion : K of model 1 (paper: 15 for the button, 12 for the box).
-    n_states_stiffness : K of model 2 (paper: 20 for the button, 15 for the box).
+    n_states_motion : K of model 1 (paper: 15 for the button, 12 for the box), or ``"auto"``:
+        chosen among ``state_candidates`` by :meth:`HSMM.select` with ``selection``.
+    n_states_stiffness : K of model 2 (paper: 20 for the button, 15 for the box), or ``"auto"``.
+    state_candidates : the K tried for an ``"auto"`` model.
+    selection : ``"bic"`` or ``"heldout"`` (leave-one-demo-out GMR error of ``dq`` resp. ``k``
+        from ``q``), see :meth:`HSMM.select`; the scores are kept in ``selection_``.
     max_duration : d_max in samples for both models; None -> ``ceil(2.5 T_max / K)`` per model.
     n_iter : maximum EM iterations per model.
     tol : EM convergence tolerance, passed to :meth:`HSMM.fit` (None: the model's default).
@@ -127,8 +131,8 @@ class Skill:
 
     def __init__(
         self,
-        n_states_motion: int = 15,
-        n_states_stiffness: int = 20,
+        n_states_motion: int | str = 15,
+        n_states_stiffness: int | str = 20,
         max_duration: int | None = None,
         n_iter: int = DEFAULT_N_ITER,
         tol: float | None = None,
@@ -139,9 +143,27 @@ class Skill:
         trim_rest: float | None = 0.05,
         contracting: bool = True,
         verbose: bool = False,
+        state_candidates: Sequence[int] = (4, 6, 8, 10, 12, 15, 20),
+        selection: str = "bic",
     ) -> None:
+        for name, K in (
+            ("n_states_motion", n_states_motion),
+            ("n_states_stiffness", n_states_stiffness),
+        ):
+            if K != "auto" and (
+                isinstance(K, bool) or not isinstance(K, int | np.integer) or K < 1
+            ):
+                raise ValueError(f"{name} must be a positive integer or 'auto', got {K!r}")
+        if selection not in ("bic", "heldout"):
+            raise ValueError(f"selection must be 'bic' or 'heldout', got {selection!r}")
         self.n_states_motion = n_states_motion
         self.n_states_stiffness = n_states_stiffness
+        self.state_candidates = [int(k) for k in state_candidates]
+        if not self.state_candidates or min(self.state_candidates) < 1:
+            raise ValueError(
+                f"state_candidates must be positive integers, got {state_candidates!r}"
+            )
+        self.selection = selection
         self.max_duration = max_duration
         self.n_iter = n_iter
         self.tol = tol
@@ -261,6 +283,7 @@ class Skill:
         J = J0
         shortest = min(z.shape[0] for z in z1)
         for K, name in ((self.n_states_motion, "motion"), (self.n_states_stiffness, "stiffness")):
+            K = max(self.state_candidates) if K == "auto" else K
             if shortest <= K:
                 raise ValueError(
                     f"the shortest demonstration has {shortest} samples at dt={dt:g} s"
@@ -274,6 +297,7 @@ class Skill:
         models = []
         lls = []
         floors = {}
+        self.selection_: dict[str, dict] = {}
         for K, z, name, key in (
             (self.n_states_motion, z1, "motion [q, dq]", "motion"),
             (self.n_states_stiffness, z2, "stiffness [q, k]", "stiffness"),
@@ -287,14 +311,32 @@ class Skill:
                     progress(
                         f"  variance floor (std) of q: {sd[:J].min():.3g}-{sd[:J].max():.3g} rad"
                     )
-            m = HSMM(
-                n_states=K,
+            settings = dict(
                 max_duration=self.max_duration,
                 seed=self.seed,
                 reg_covar=self.reg_covar,
                 var_floor=floor,
                 verbose=self.verbose,
-            ).fit(z, **kw)
+            )
+            if K == "auto":
+                m, table = HSMM.select(
+                    z,
+                    n_states=self.state_candidates,
+                    criterion=self.selection,
+                    in_dims=list(range(J)),
+                    out_dims=list(range(J, 2 * J)),
+                    **settings,
+                    **kw,
+                )
+                self.selection_[key] = table
+                if progress is not None:
+                    scores = ", ".join(
+                        f"K={k}: {v:.6g}"
+                        for k, v in zip(table["n_states"], table["score"], strict=True)
+                    )
+                    progress(f"  {self.selection} by K ({scores}) -> K={m.n_states}")
+            else:
+                m = HSMM(n_states=K, **settings).fit(z, **kw)
             ll = float(m.log_likelihood_history_[-1])
             if progress is not None:
                 state = "converged" if m.converged_ else "NOT converged (iteration limit)"
@@ -341,8 +383,8 @@ class Skill:
         # max of q_ref - q over the samples whose filtered state is i. Pressing / pushing
         # states lead by K^-1 J^T f; free-motion states hardly; a state that releases a push
         # brings the lead back to 0 but never reverses it.
-        lead_lo = np.zeros((self.n_states_motion, J))
-        lead_hi = np.zeros((self.n_states_motion, J))
+        lead_lo = np.zeros((self.motion_model_.n_states, J))
+        lead_hi = np.zeros((self.motion_model_.n_states, J))
         if q_refs is not None:
             for m, (t, q, r) in enumerate(zip(times, qs, q_refs, strict=True)):
                 _, q_u = resample_uniform(t, q, dt)

@@ -207,3 +207,24 @@ def test_convergence_warning_is_one_line_on_the_cli(tmp_path):
     assert len(lines) == 2 and all(ln.startswith("hsmmgmr: warning: HSMM") for ln in lines)
     assert "Traceback" not in r.stderr and "skill.py" not in r.stderr
     assert r.stdout.count("NOT converged (iteration limit)") == 2
+
+
+def test_states_auto_picks_the_bic_minimum_and_saves_a_working_skill(tmp_path, capsys):
+    """`fit --states auto`: each model's K is the BIC minimum over the candidates (the table
+    printed is HSMM.select's), and the skill trained with it reproduces."""
+    from hsmmgmr.skill import Skill
+
+    path = tmp_path / "auto.npz"
+    args = ["fit", str(PLANAR / "demos"), "--states", "auto", "--stiffness-from-emg", *CAL]
+    assert main([*args, *ROBOT, "--iter", "30", "--out", str(path)]) == 0
+    out = capsys.readouterr().out
+    rows = re.findall(r"bic by K \((.*?)\) -> K=(\d+)", out)
+    assert len(rows) == 2
+    sk = Skill.load(path)
+    for (scores, chosen), model in zip(rows, (sk.motion_model_, sk.stiffness_model_), strict=True):
+        pairs = [(int(k), float(v)) for k, v in re.findall(r"K=(\d+): ([-0-9.e+]+)", scores)]
+        best = min(pairs, key=lambda kv: kv[1])[0]
+        assert int(chosen) == best == model.n_states
+        assert [k for k, _ in pairs] == [4, 6, 8, 10, 12, 15, 20]
+    r = main(["reproduce", str(path), "--start", "0.02,0.4", "--out", str(tmp_path / "r.csv")])
+    assert r == 0 and abs(read_demo(tmp_path / "r.csv").q[-1, 0] - 0.6) < 0.1
