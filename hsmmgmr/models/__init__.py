@@ -1,7 +1,9 @@
-"""Models: explicit-duration HSMM (+ online filter, GMR), GMM baseline, Gaussian conditioning."""
+"""Models: explicit-duration HSMM (+ online filter, GMR), GMM baseline, Gaussian conditioning,
+sEMG velocity decoders (seed 003), the GPOMDP learner (seed 002)."""
 
 from hsmmgmr.exceptions import ConvergenceWarning, NotFittedError
 from hsmmgmr.models._viterbi import Segmentation
+from hsmmgmr.models.decoder import LinearDecoder, MLPDecoder
 from hsmmgmr.models.gmm import GMM
 from hsmmgmr.models.hsmm import HSMM
 from hsmmgmr.models.online import (
@@ -22,5 +24,7 @@ __all__ = [
     "OnlineRegressor",
     "OnlineRegressorGroup",
     "GMM",
+    "LinearDecoder",
+    "MLPDecoder",
     "Segmentation",
 ]
