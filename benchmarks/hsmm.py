@@ -4,15 +4,20 @@
 x D = 14 (7 smooth joint angles + velocities; each demo time-warped, +-5 % gain, small noise),
 K = 15, d_max = 167:
 
-* compile time of the EM kernel (first call minus a steady-state call),
-* median steady-state time of one EM iteration,
-* time of ``forward`` over T = 1000,
+* for each kernel backend (``"ffi"``: the compiled kernel, when built; ``"jax"``: the pure-JAX
+  kernels), interleaved in one run: compile time of the EM kernel (first call minus a
+  steady-state call), best and median steady-state time of one EM iteration, time of
+  ``forward`` over T = 1000 and its first call,
+* dynamax's plain-HMM EM (``GaussianHMM``, full covariances, float64) on the same data in the
+  same run when dynamax is importable, and the ratio HSMM EM / dynamax EM (target <= 0.7);
+  without dynamax the last measured ratio is printed, marked as such,
 * median / p99 latency of one online control tick: filter step + GMR for BOTH models of the
   method (model 1 on [q, dq], model 2 on [q, k], D = 14 each, in_dims = the 7 q columns),
 * peak memory of fitting a single T = 100 000 demo (``--long``; d_max = 167, 3 EM iterations).
 
 Options: ``--quick`` (fewer repetitions), ``--long`` (also the T = 100 000 memory run, in a
-subprocess so that its peak RSS is its own).
+subprocess so that its peak RSS is its own). Timings are best-of-N (the minimum: the machine
+is shared, and the minimum is the least disturbed run) with the median beside it.
 """
 
 from __future__ import annotations
@@ -24,8 +29,13 @@ import resource
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
+
+# The last ratio measured with dynamax installed (printed when dynamax is not importable):
+# python -m benchmarks.hsmm, both in one run; see docs/performance.md.
+LAST_DYNAMAX = {"date": "", "hsmm_em_ms": float("nan"), "dynamax_em_ms": float("nan")}
 
 
 def workload(seed: int = 0, n_demos: int = 6, T: int = 1000, n_joints: int = 7, kind: str = "dq"):
@@ -81,59 +91,169 @@ def long_run(T: int = 100_000, d_max: int = 167, n_iter: int = 3) -> dict:
     }
 
 
+def _pad(demos, d_max: int):
+    from hsmmgmr.models import _hsmm_ops as ops
+
+    B = ops.block_size(d_max)
+    T = -(-max(len(z) for z in demos) // B) * B
+    Z = np.zeros((len(demos), T, demos[0].shape[1]))
+    for m, z in enumerate(demos):
+        Z[m, : len(z)] = z
+    return Z, np.array([len(z) for z in demos], dtype=np.int32)
+
+
+def em_timings(demos, K: int, d_max: int, backends, n_rep: int) -> dict:
+    """Wall time of one EM iteration (``_hsmm_ops.em_step``) per backend, interleaved.
+
+    Start: the model after one EM iteration from its own initialisation (k-means, seed 0).
+    Returns {backend: {"first": s, "min": s, "median": s}}.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from hsmmgmr.models import HSMM, HSMMParams
+    from hsmmgmr.models import _hsmm_ops as ops
+    from hsmmgmr.models._jax import x64
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one iteration does not converge: not the point here
+        start = HSMM(n_states=K, max_duration=d_max, seed=0).fit(demos, n_iter=1).params_
+    Z, L = _pad(demos, d_max)
+    reg = 1e-6 * np.var(np.concatenate(demos), axis=0)
+    out = {b: {"times": []} for b in backends}
+    with x64():
+        p0 = HSMMParams(*(jnp.asarray(a) for a in start))
+        Zj, Lj, Rj, V = jnp.asarray(Z), jnp.asarray(L), jnp.asarray(reg), jnp.asarray(1.0)
+        for b in backends:
+            t0 = time.perf_counter()
+            jax.block_until_ready(ops.em_step(p0, Zj, Lj, Rj, V, d_max=d_max, backend=b))
+            out[b]["first"] = time.perf_counter() - t0
+        for _ in range(n_rep):
+            for b in backends:
+                t0 = time.perf_counter()
+                jax.block_until_ready(ops.em_step(p0, Zj, Lj, Rj, V, d_max=d_max, backend=b))
+                out[b]["times"].append(time.perf_counter() - t0)
+    for b in backends:
+        t = out[b].pop("times")
+        out[b]["min"], out[b]["median"] = float(np.min(t)), float(np.median(t))
+    return out
+
+
+def dynamax_em_time(demos, K: int, n_rep: int) -> float | None:
+    """Best wall time of one EM iteration of dynamax's ``GaussianHMM`` (full covariances,
+    float64, k-means start) on the same demonstrations, or None without dynamax.
+
+    The iteration is dynamax's own ``fit_em`` step (vmapped ``e_step`` over the demos,
+    ``log_prior``, ``m_step``) jitted once and called once per iteration, as the HSMM's
+    ``em_step`` is (``fit_em`` itself re-compiles its loop at every call).
+    """
+    try:
+        from dynamax.hidden_markov_model import GaussianHMM
+    except ImportError:
+        return None
+    from functools import partial
+
+    import jax
+    import jax.numpy as jnp
+
+    from hsmmgmr.models._jax import x64
+
+    with x64():
+        E = jnp.asarray(np.stack(demos))
+        hmm = GaussianHMM(K, E.shape[-1])
+        params, props = hmm.initialize(
+            jax.random.PRNGKey(0), method="kmeans", emissions=E.reshape(-1, E.shape[-1])
+        )
+        m_state = hmm.initialize_m_step_state(params, props)
+
+        @jax.jit
+        def step(params, m_state):
+            stats, lls = jax.vmap(partial(hmm.e_step, params))(E, None)
+            lp = hmm.log_prior(params) + lls.sum()
+            params, m_state = hmm.m_step(params, props, stats, m_state)
+            return params, m_state, lp
+
+        p, s, _ = jax.block_until_ready(step(params, m_state))
+        ts = []
+        for _ in range(n_rep):
+            t0 = time.perf_counter()
+            p, s, _ = jax.block_until_ready(step(p, s))
+            ts.append(time.perf_counter() - t0)
+    return float(np.min(ts))
+
+
+def _print(rows, K: int, d_max: int) -> None:
+    import jax
+
+    from hsmmgmr.models import _ffi
+
+    w = max(len(r[0]) for r in rows)
+    print(
+        f"HSMM benchmark: M=6 x T=1000 x D=14, K={K}, d_max={d_max}, seed 0, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
+        f"jax {jax.__version__} on {jax.devices()[0].platform}"
+    )
+    print(_ffi.status())
+    print(f"load average at the end: {os.getloadavg()[0]:.2f} (on {os.cpu_count()} cores)")
+    print(f"{'quantity'.ljust(w)}  {'value':>10}  unit  target  (min = best of N: shared machine)")
+    for name, val, unit, tgt in rows:
+        print(f"{name.ljust(w)}  {val:10.3f}  {unit:4s}  {tgt}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--long", action="store_true", help="also the T=100000 peak-memory run")
+    ap.add_argument("--em-only", action="store_true", help="only the EM rows (and dynamax)")
     ap.add_argument("--long-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.long_child:
         print(json.dumps(long_run()))
         return 0
 
-    import jax
-
-    from hsmmgmr.models import HSMM
-    from hsmmgmr.models import _hsmm_ops as ops
-    from hsmmgmr.models._jax import x64
-    from hsmmgmr.models.hsmm import _pad, _reg_diag
-    from hsmmgmr.models.params import HSMMParams
+    from hsmmgmr.models import HSMM, _ffi
 
     K, d_max = 15, 167
     demos1 = workload(seed=0, kind="dq")
     demos2 = workload(seed=0, kind="k")
     rows = []
+    n_rep = 5 if args.quick else 20
+    backends = ["ffi", "jax"] if _ffi.available() else ["jax"]
 
-    # --- EM: compile + steady state -------------------------------------------------------
-    m1 = HSMM(n_states=K, max_duration=d_max, seed=0)
-    m1.max_duration_ = d_max
-    reg = _reg_diag(np.concatenate(demos1), m1.reg_covar)
-    p0 = m1._initial_params(demos1, reg)
-    Z, L = _pad(demos1, d_max)
-    with x64():
-        import jax.numpy as jnp
+    # --- EM: compile + steady state, backends interleaved ------------------------------------
+    em = em_timings(demos1, K, d_max, backends, n_rep)
+    for b in backends:
+        rows.append(
+            (
+                f"[{b}] compile (first EM call - steady)",
+                em[b]["first"] - em[b]["min"],
+                "s",
+                "<= 2 s",
+            )
+        )
+        rows.append((f"[{b}] EM iteration (min wall)", em[b]["min"] * 1e3, "ms", ""))
+        rows.append((f"[{b}] EM iteration (median wall)", em[b]["median"] * 1e3, "ms", ""))
+    dyn = dynamax_em_time(demos1, K, n_rep)
+    if dyn is not None:
+        rows.append(("dynamax GaussianHMM EM iteration (min wall, f64)", dyn * 1e3, "ms", ""))
+        for b in backends:
+            rows.append(
+                (f"[{b}] HSMM EM / dynamax EM (same run)", em[b]["min"] / dyn, "", "<= 0.7")
+            )
+    else:
+        last = LAST_DYNAMAX
+        rows.append(
+            (
+                f"dynamax not importable; last measured ratio ({last['date']})",
+                last["hsmm_em_ms"] / last["dynamax_em_ms"],
+                "",
+                "<= 0.7",
+            )
+        )
 
-        params = HSMMParams(*(jnp.asarray(a) for a in p0))
-        Zj, Lj, Rj, V = jnp.asarray(Z), jnp.asarray(L), jnp.asarray(reg), jnp.asarray(1.0)
-        t0 = time.perf_counter()
-        out = ops.em_step(params, Zj, Lj, Rj, V, d_max=d_max)
-        jax.block_until_ready(out)
-        first = time.perf_counter() - t0
-        times, cpus = [], []
-        p = out[0]
-        for _ in range(5 if args.quick else 20):
-            c0 = time.process_time()
-            t0 = time.perf_counter()
-            out = ops.em_step(p, Zj, Lj, Rj, V, d_max=d_max)
-            jax.block_until_ready(out)
-            times.append(time.perf_counter() - t0)
-            cpus.append(time.process_time() - c0)
-            p = out[0]
-    em_med = float(np.median(times))
-    rows.append(("compile (first EM call - steady)", first - em_med, "s", "<= 5 s"))
-    rows.append(("EM iteration (median wall)", em_med * 1e3, "ms", "<= 20 ms"))
-    rows.append(("EM iteration (min wall)", float(np.min(times)) * 1e3, "ms", ""))
-    rows.append(("EM iteration (median CPU time)", float(np.median(cpus)) * 1e3, "ms", ""))
+    if args.em_only:
+        _print(rows, K, d_max)
+        return 0
 
     # --- fit both models (for forward and the control tick) -------------------------------
     t0 = time.perf_counter()
@@ -144,13 +264,20 @@ def main(argv=None) -> int:
     qdims = list(range(7))
     odims = list(range(7, 14))
     x = demos1[0]
-    m1.forward(x, qdims)  # compile
-    ft = []
-    for _ in range(3 if args.quick else 10):
+    for b in backends:
+        m1.backend = b
         t0 = time.perf_counter()
-        m1.forward(x, qdims)
-        ft.append(time.perf_counter() - t0)
-    rows.append(("forward over T=1000 (median)", float(np.median(ft)) * 1e3, "ms", ""))
+        m1.forward(x, qdims)  # compile
+        first = time.perf_counter() - t0
+        ft = []
+        for _ in range(5 if args.quick else 30):
+            t0 = time.perf_counter()
+            m1.forward(x, qdims)
+            ft.append(time.perf_counter() - t0)
+        rows.append((f"[{b}] forward over T=1000 (min)", float(np.min(ft)) * 1e3, "ms", "<= 1 ms"))
+        rows.append((f"[{b}] forward over T=1000 (median)", float(np.median(ft)) * 1e3, "ms", ""))
+        rows.append((f"[{b}] forward first call", first, "s", "<= 2 s"))
+    m1.backend = "auto"
 
     # --- control tick: both models --------------------------------------------------------
     import gc
@@ -221,16 +348,7 @@ def main(argv=None) -> int:
             ("T=100000 fit: peak RSS of the process", info["peak_rss_mb"], "MB", "< 2048 MB")
         )
 
-    w = max(len(r[0]) for r in rows)
-    print(
-        f"HSMM benchmark: M=6 x T=1000 x D=14, K={K}, d_max={d_max}, seed 0, "
-        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
-        f"jax {jax.__version__} on {jax.devices()[0].platform}"
-    )
-    print(f"load average at the end: {os.getloadavg()[0]:.2f} (on {os.cpu_count()} cores)")
-    print(f"{'quantity'.ljust(w)}  {'value':>10}  unit  target")
-    for name, val, unit, tgt in rows:
-        print(f"{name.ljust(w)}  {val:10.3f}  {unit:4s}  {tgt}")
+    _print(rows, K, d_max)
     return 0
 
 

@@ -79,6 +79,75 @@ void StateMajor(const double* src, int64_t rows, int64_t K, double* dst) {
     for (int64_t k = 0; k < K; ++k) dst[k * rows + r] = src[r * K + k];
 }
 
+// The per-state passes below carry their reductions in kLanes independent partial sums: one
+// accumulator would make each pass latency-bound on the floating-point add chain (the
+// compiler may not reassociate without -ffast-math); the lanes vectorise.
+constexpr int kLanes = 8;
+
+// Forward pass over one state's row of n = Dm - 1 entries: x = F(d) cont(d);
+// *ap = sum x, *ah = sum F(d) hazard(d+1) cont(d); Fn1[d] = x * wp.
+inline void ForwardRow(const double* __restrict F, const double* __restrict c,
+                       const double* __restrict hc, double* __restrict Fn1, int64_t n,
+                       double wp, double* ap_out, double* ah_out) {
+  double ap[kLanes] = {0.0}, ah[kLanes] = {0.0};
+  int64_t d = 0;
+  for (; d + kLanes <= n; d += kLanes) {
+#pragma omp simd
+    for (int j = 0; j < kLanes; ++j) {
+      const double x = F[d + j] * c[d + j];
+      ap[j] += x;
+      ah[j] += F[d + j] * hc[d + j];
+      Fn1[d + j] = x * wp;
+    }
+  }
+  for (int j = 0; d < n; ++d, ++j) {
+    const double x = F[d] * c[d];
+    ap[j] += x;
+    ah[j] += F[d] * hc[d];
+    Fn1[d] = x * wp;
+  }
+  double sp = 0.0, sh = 0.0;
+  for (int j = 0; j < kLanes; ++j) {
+    sp += ap[j];
+    sh += ah[j];
+  }
+  *ap_out = sp;
+  *ah_out = sh;
+}
+
+// Backward pass over one state's row of n = Dm - 1 entries: q = bt H(e); *bs = sum p(e) q,
+// N(e) += coef q, Hn1[e] = q, *mq = max q.
+inline void BackwardRow(const double* __restrict H, const double* __restrict p,
+                        double* __restrict N, double* __restrict Hn1, int64_t n, double bt,
+                        double coef, double* bs_out, double* mq_out) {
+  double bs[kLanes] = {0.0}, mq[kLanes] = {0.0};
+  int64_t e = 0;
+  for (; e + kLanes <= n; e += kLanes) {
+#pragma omp simd
+    for (int j = 0; j < kLanes; ++j) {
+      const double q = bt * H[e + j];
+      bs[j] += p[e + j] * q;
+      N[e + j] += coef * q;
+      Hn1[e + j] = q;
+      mq[j] = std::max(mq[j], q);
+    }
+  }
+  for (int j = 0; e < n; ++e, ++j) {
+    const double q = bt * H[e];
+    bs[j] += p[e] * q;
+    N[e] += coef * q;
+    Hn1[e] = q;
+    mq[j] = std::max(mq[j], q);
+  }
+  double sb = 0.0, sm = 0.0;
+  for (int j = 0; j < kLanes; ++j) {
+    sb += bs[j];
+    sm = std::max(sm, mq[j]);
+  }
+  *bs_out = sb;
+  *mq_out = sm;
+}
+
 // ------------------------------------------------------------------------------------------
 // Forward: F_t(d, i) shift recursion of _hsmm_ops.py, normalised every step.
 // ------------------------------------------------------------------------------------------
@@ -110,14 +179,8 @@ void ForwardOne(const double* lb_all, const double* init, const double* trans, c
       const double* hci = hc + i * Dm;
       double* Fni = Fn + i * Dm;
       const double wp = wprev[i];
-      double ap = 0.0, ah = 0.0;
-#pragma omp simd reduction(+ : ap, ah)
-      for (int64_t d = 0; d < Dm - 1; ++d) {
-        const double x = Fi[d] * ci[d];
-        ap += x;
-        ah += Fi[d] * hci[d];
-        Fni[d + 1] = x * wp;
-      }
+      double ap, ah;
+      ForwardRow(Fi, ci, hci, Fni + 1, Dm - 1, wp, &ap, &ah);
       Fni[0] = s[i];
       pred[i] = s[i] + wp * ap;
       hsum[i] = haz[i * Dm] * s[i] + wp * ah;
@@ -264,15 +327,8 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
       const double* pi_ = p + i * Dm;
       double* Ni = N + i * Dm;
       double* Hni = Hn + i * Dm;
-      double bs = 0.0, mq = 0.0;
-#pragma omp simd reduction(+ : bs) reduction(max : mq)
-      for (int64_t e = 0; e < Dm - 1; ++e) {
-        const double q = bti * Hi[e];
-        bs += pi_[e] * q;
-        Ni[e] += coef * q;
-        Hni[e + 1] = q;
-        mq = std::max(mq, q);
-      }
+      double bs, mq;
+      BackwardRow(Hi, pi_, Ni, Hni + 1, Dm - 1, bti, coef, &bs, &mq);
       const double ql = bti * Hi[Dm - 1];
       bs += pi_[Dm - 1] * ql;
       Ni[Dm - 1] += coef * ql;

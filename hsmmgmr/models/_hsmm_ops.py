@@ -1,8 +1,11 @@
 """Pure JAX kernels of the explicit-duration HSMM (docs/method.md sections 3-4).
 
 All functions are pure, take NamedTuple pytrees of arrays and are meant to run under
-:func:`hsmmgmr.models._jax.x64` (float64). Shapes: ``K`` states, ``D`` data dims, ``Dm = d_max``,
-``T`` (padded) length, ``M`` demonstrations.
+:func:`hsmmgmr.models._jax.x64` (float64). The jitted entry points (``em_step``, ``estep``,
+``loglik``, ``forward_h``, ``end_state_prob``) take a static ``backend``: ``"jax"`` runs the
+blocked kernels below, ``"ffi"`` the same recursions compiled in C++ (:mod:`._ffi`,
+``csrc/hsmm_kernel.cc``); :func:`resolve_backend` maps ``"auto"`` to the one available.
+Shapes: ``K`` states, ``D`` data dims, ``Dm = d_max``, ``T`` (padded) length, ``M`` demos.
 
 Recursions (segment-end convention of method.md section 3: the last segment ends exactly at T)
 -------------------------------------------------------------------------------------------
@@ -47,11 +50,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax.scipy.special import logsumexp
 
 from hsmmgmr.models import _ffi
+from hsmmgmr.models._hsmm_dur import duration_log_pmf, duration_mstep
 from hsmmgmr.models.params import HSMMParams, HSMMTables
 
+Array = jax.Array
 LOG2PI = math.log(2.0 * math.pi)
 _CLIP = 700.0  # exp(700) ~ 1e304: finite; guards the 0 * inf of pathological scalings
 
@@ -88,13 +92,6 @@ def _check_backend(backend: str) -> None:
 # --------------------------------------------------------------------------------------------
 # Durations and emissions
 # --------------------------------------------------------------------------------------------
-def duration_log_pmf(dur_mean, dur_var, d_max: int):
-    """(d_max, K) log of the Gaussian evaluated at d = 1..d_max and normalised (method.md §3)."""
-    d = jnp.arange(1, d_max + 1, dtype=dur_mean.dtype)[:, None]
-    logits = -0.5 * (d - dur_mean[None, :]) ** 2 / dur_var[None, :]
-    return logits - logsumexp(logits, axis=0, keepdims=True)
-
-
 def make_tables(params: HSMMParams, d_max: int) -> HSMMTables:
     """Chain and duration tables (pmf, hazard, continuation) used by the recursions."""
     p = jnp.exp(duration_log_pmf(params.dur_mean, params.dur_var, d_max))
@@ -106,7 +103,7 @@ def make_tables(params: HSMMParams, d_max: int) -> HSMMTables:
     return HSMMTables(params.init, params.trans, p, hazard, cont)
 
 
-def chol_factors(covs):
+def chol_factors(covs: Array) -> tuple[Array, Array]:
     """Inverse Cholesky factors ``W = L^{-1}`` (K, D, D) and ``log det`` (K,)."""
     L = jnp.linalg.cholesky(covs)
     eye = jnp.broadcast_to(jnp.eye(covs.shape[-1], dtype=covs.dtype), covs.shape)
@@ -115,7 +112,7 @@ def chol_factors(covs):
     return W, logdet
 
 
-def gaussian_logpdf(z, means, covs):
+def gaussian_logpdf(z: Array, means: Array, covs: Array) -> Array:
     """``log N(z; mu_k, Sigma_k)`` for every component: z (..., D) -> (..., K)."""
     W, logdet = chol_factors(covs)
     K, D = means.shape
@@ -129,12 +126,10 @@ def gaussian_logpdf(z, means, covs):
 
 
 # --------------------------------------------------------------------------------------------
-# Forward
-# --------------------------------------------------------------------------------------------
-# --------------------------------------------------------------------------------------------
 # Blocked recursions (what the EM and the batch forward use)
 # --------------------------------------------------------------------------------------------
-# The per-step recursions above touch the whole (Dm, K) buffer several times per step, and on
+# The per-step recursions of the module docstring (tests/models/_ref_hsmm.py: forward_scan;
+# csrc/hsmm_kernel.cc: the compiled backend) touch the whole (Dm, K) buffer per step, and on
 # CPU each such pass costs microseconds. The blocked form below splits time into blocks of B
 # steps. Inside a block only segments that STARTED (forward) / END (backward) inside the block
 # are carried in a small (B, K) buffer; the contribution of the segments that were already
@@ -157,11 +152,11 @@ def forward_block_size(d_max: int) -> int:
     return B // 2 if B == BLOCK else B
 
 
-def _surv(pmf):
+def _surv(pmf: Array) -> Array:
     return jnp.cumsum(pmf[::-1], axis=0)[::-1]
 
 
-def _fwd_tables(tab: HSMMTables, B: int):
+def _fwd_tables(tab: HSMMTables, B: int) -> tuple[Array, Array, Array, Array, Array | None]:
     Dm, K = tab.pmf.shape
     dt = tab.pmf.dtype
     p = tab.pmf.T
@@ -181,7 +176,9 @@ def _fwd_tables(tab: HSMMTables, B: int):
     return KS, W1, W2, haz[:, 0:1], sigB
 
 
-def forward_blocked(tab: HSMMTables, logb, B: int, with_occ: bool = True):
+def forward_blocked(
+    tab: HSMMTables, logb: Array, B: int, with_occ: bool = True
+) -> tuple[Array, Array, Array | None]:
     """Blocked scaled forward pass over a batch of padded sequences.
 
     logb : (M, T, K) with T a multiple of B. Returns alpha (M, T, K) (alpha_t / p(z_{1:t})),
@@ -240,7 +237,9 @@ def forward_blocked(tab: HSMMTables, logb, B: int, with_occ: bool = True):
     return alpha, ell, occ
 
 
-def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, ell, lsa, B: int):
+def backward_blocked(
+    tab: HSMMTables, logb: Array, lengths: Array, s_hat: Array, ell: Array, lsa: Array, B: int
+) -> tuple[Array, Array, Array]:
     """Blocked backward pass + expected statistics.
 
     logb (M, T, K) (row t = time t+1), lengths (M,), s_hat (M, T, K) start weights at
@@ -360,7 +359,9 @@ def backward_blocked(tab: HSMMTables, logb, lengths, s_hat, ell, lsa, B: int):
     return u, v, dur
 
 
-def estep_batch(tab: HSMMTables, logb, lengths, B: int):
+def estep_batch(
+    tab: HSMMTables, logb: Array, lengths: Array, B: int
+) -> tuple[Array, Array, Array, Array, Array]:
     """Forward-backward on a batch of padded sequences (blocked kernels).
 
     Returns logL (M,), gamma (M, T, K), init (K,), xi (K, K), dur (3, K) duration moments
@@ -395,108 +396,18 @@ def estep_batch(tab: HSMMTables, logb, lengths, B: int):
 # --------------------------------------------------------------------------------------------
 # M-step
 # --------------------------------------------------------------------------------------------
-def _dur_logz(mu, var, d):
-    """log-normaliser of the discretised Gaussian on the grid d (Dm, 1): (K,)."""
-    return logsumexp(-0.5 * (d - mu) ** 2 / var, axis=0)
-
-
-def duration_mstep(mom, old_mean, old_var, min_var, d_max: int, n_newton: int = 12):
-    """Exact M-step of the discretised, truncated Gaussian duration (moment matching on d=1..Dm).
-
-    ``mom`` (3, K) holds ``n_i = sum_d N_i(d)``, ``sum_d d N_i(d)``, ``sum_d d^2 N_i(d)`` of the
-    expected segment-duration counts. The duration pmf ``p(d) ∝ exp(-(d-mu)^2 / (2 var))`` on
-    ``d = 1..Dm`` is an exponential family in ``(d, d^2)``: these moments are its sufficient
-    statistics, and its maximum-likelihood fit matches the model's first two moments ON THE
-    GRID to those of the posterior duration distribution. Starting from plain moment matching
-    (posterior mean and variance), a few safeguarded Newton steps in standardised natural
-    parameters do that exactly, under ``var >= min_var``. The result is accepted per state only
-    if it does not lower ``sum_d N(d) log p(d)`` below the old parameters' value (so EM stays
-    monotone); states without counts keep their parameters.
-    """
-    dt = mom.dtype
-    K = mom.shape[1]
-    d = jnp.arange(1, d_max + 1, dtype=dt)[:, None]
-    n = mom[0]
-    has = n > 1e-12
-    ns = jnp.where(has, n, 1.0)
-    m1 = mom[1] / ns
-    vpost = jnp.maximum(mom[2] / ns - m1 * m1, 0.0)
-    var0 = jnp.maximum(vpost, min_var)
-    s = jnp.sqrt(var0)
-    u = (d - m1) / s  # (Dm, K)
-    Eu2 = vpost / (s * s)  # E_q[u] = 0 by construction
-    b_lo = -(s * s) / (2.0 * min_var)  # var >= min_var  <=>  b >= b_lo (b < 0)
-    max_var = jnp.maximum(float(d_max) ** 2, min_var)
-    b_hi = -(s * s) / (2.0 * max_var)  # var <= d_max^2 (flatter is uniform on the grid anyway)
-    a = jnp.zeros((K,), dt)
-    b = jnp.full((K,), -0.5, dt)
-    steps = jnp.array([1.0, 0.5, 0.25, 0.125, 1.0 / 16, 1.0 / 64, 0.0], dt)[:, None]
-
-    def obj(ca, cb):  # per-count objective E_q[log p], candidates (C, K)
-        logits = ca[:, None, :] * u + cb[:, None, :] * u * u
-        return cb * Eu2 - logsumexp(logits, axis=1)
-
-    def body(_, ab):
-        a, b = ab
-        logits = a * u + b * u * u
-        p = jax.nn.softmax(logits, axis=0)
-        m_u = jnp.sum(p * u, axis=0)
-        m_u2 = jnp.sum(p * u * u, axis=0)
-        cu = u - m_u
-        cu2 = u * u - m_u2
-        h11 = jnp.sum(p * cu * cu, axis=0) + 1e-12
-        h12 = jnp.sum(p * cu * cu2, axis=0)
-        h22 = jnp.sum(p * cu2 * cu2, axis=0) + 1e-12
-        g1 = -m_u
-        g2 = Eu2 - m_u2
-        det = h11 * h22 - h12 * h12
-        da = (h22 * g1 - h12 * g2) / det
-        db = (h11 * g2 - h12 * g1) / det
-        # projected direction: if b would leave the feasible set, fix b at the bound
-        bnew = b + db
-        clipped = (bnew < b_lo) | (bnew > b_hi)
-        da1 = g1 / h11  # 1-D Newton in a with b at the bound
-        db = jnp.where(clipped, jnp.clip(bnew, b_lo, b_hi) - b, db)
-        da = jnp.where(clipped, da1, da)
-        da = jnp.where(jnp.isfinite(da), da, 0.0)
-        db = jnp.where(jnp.isfinite(db), db, 0.0)
-        ca = a[None] + steps * da[None]
-        cb = jnp.clip(b[None] + steps * db[None], b_lo, b_hi)
-        f = obj(ca, cb)
-        f = jnp.where(jnp.isfinite(f), f, -jnp.inf)
-        best = jnp.argmax(f, axis=0)
-        a = jnp.take_along_axis(ca, best[None], axis=0)[0]
-        b = jnp.take_along_axis(cb, best[None], axis=0)[0]
-        return a, b
-
-    a, b = lax.fori_loop(0, n_newton, body, (a, b))
-    var = jnp.clip(-(s * s) / (2.0 * b), min_var, max_var)
-    # a posterior piled up at d_max drives the unconstrained mean to infinity: keep it within
-    # [-d_max, 2 d_max] (the guard below rejects the step if the clipping made it worse)
-    mu = jnp.clip(m1 + a * var / s, -float(d_max), 2.0 * float(d_max))
-
-    # monotonicity guard: sum_d N(d) log p(d) = -n [vpost + (m1 - mu)^2] / (2 var) - n logZ
-    def total(mu_, var_):
-        return -n * (vpost + (m1 - mu_) ** 2) / (2.0 * var_) - n * _dur_logz(mu_, var_, d)
-
-    f_new = total(mu, var)
-    f_old = total(old_mean, old_var)
-    take = has & jnp.isfinite(mu) & jnp.isfinite(var) & (f_new >= f_old)
-    return jnp.where(take, mu, old_mean), jnp.where(take, var, old_var)
-
-
 def mstep(
     params: HSMMParams,
-    Z,
-    mask,
-    gamma,
-    init,
-    xi,
-    dur,
-    reg_diag,
-    min_dur_var,
+    Z: Array,
+    mask: Array,
+    gamma: Array,
+    init: Array,
+    xi: Array,
+    dur: Array,
+    reg_diag: Array,
+    min_dur_var: Array | float,
     d_max: int,
-    floor=None,
+    floor: Array | None = None,
 ) -> HSMMParams:
     """Re-estimate all parameters from the summed expected statistics.
 
@@ -538,7 +449,9 @@ def mstep(
     return HSMMParams(pi, A, dmu, dvar, mu, cov)
 
 
-def _forward(tab: HSMMTables, logb, d_max: int, backend: str, with_occ: bool):
+def _forward(
+    tab: HSMMTables, logb: Array, d_max: int, backend: str, with_occ: bool
+) -> tuple[Array, Array, Array | None]:
     """(alpha, ell, occ) of padded logb (M, T, K) by the chosen backend (occ None unless
     ``with_occ`` for "jax"; the compiled kernel always returns it)."""
     if backend == "ffi":
@@ -546,7 +459,9 @@ def _forward(tab: HSMMTables, logb, d_max: int, backend: str, with_occ: bool):
     return forward_blocked(tab, logb, forward_block_size(d_max), with_occ=with_occ)
 
 
-def _estep_ffi(tab: HSMMTables, logb, lengths):
+def _estep_ffi(
+    tab: HSMMTables, logb: Array, lengths: Array
+) -> tuple[Array, Array, Array, Array, Array]:
     """:func:`estep_batch` through the compiled kernel (one call per pass)."""
     alpha, ell, _ = _ffi.forward(logb, tab.init, tab.trans, tab.hazard, tab.cont)
     logL, gamma, u0, xi_raw, dur = _ffi.backward(
@@ -557,7 +472,9 @@ def _estep_ffi(tab: HSMMTables, logb, lengths):
     return logL, gamma, init, xi, jnp.sum(dur, axis=0)
 
 
-def _estep_all(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
+def _estep_all(
+    params: HSMMParams, Z: Array, lengths: Array, d_max: int, backend: str = "jax"
+) -> tuple[Array, Array, Array, Array, Array, Array]:
     tab = make_tables(params, d_max)
     T = Z.shape[1]
     mask = (jnp.arange(T)[None, :] < lengths[:, None]).astype(Z.dtype)
@@ -572,14 +489,14 @@ def _estep_all(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax")
 @partial(jax.jit, static_argnames=("d_max", "backend"))
 def em_step(
     params: HSMMParams,
-    Z,
-    lengths,
-    reg_diag,
-    min_dur_var,
+    Z: Array,
+    lengths: Array,
+    reg_diag: Array,
+    min_dur_var: Array | float,
     d_max: int,
-    floor=None,
+    floor: Array | None = None,
     backend: str = "jax",
-):
+) -> tuple[HSMMParams, Array]:
     """One EM iteration: returns (new params, per-demo log-likelihood of the OLD params)."""
     _check_backend(backend)
     logL, gamma, init, xi, dur, mask = _estep_all(params, Z, lengths, d_max, backend)
@@ -588,7 +505,9 @@ def em_step(
 
 
 @partial(jax.jit, static_argnames=("d_max", "backend"))
-def estep(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
+def estep(
+    params: HSMMParams, Z: Array, lengths: Array, d_max: int, backend: str = "jax"
+) -> tuple[Array, Array, Array, Array, Array]:
     """E-step only (for tests): logL (M,), gamma (M, T, K), init, xi, dur."""
     _check_backend(backend)
     logL, gamma, init, xi, dur, _ = _estep_all(params, Z, lengths, d_max, backend)
@@ -596,7 +515,7 @@ def estep(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
 
 
 @partial(jax.jit, static_argnames=("d_max", "backend"))
-def loglik(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
+def loglik(params: HSMMParams, Z: Array, lengths: Array, d_max: int, backend: str = "jax") -> Array:
     """Per-demo log-likelihoods (M,) of padded data Z (M, T, D), T a multiple of the block."""
     _check_backend(backend)
     tab = make_tables(params, d_max)
@@ -610,7 +529,17 @@ def loglik(params: HSMMParams, Z, lengths, d_max: int, backend: str = "jax"):
 
 
 @partial(jax.jit, static_argnames=("d_max", "backend"))
-def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int, backend: str = "jax"):
+def forward_h(
+    init: Array,
+    trans: Array,
+    dur_mean: Array,
+    dur_var: Array,
+    means: Array,
+    covs: Array,
+    X: Array,
+    d_max: int,
+    backend: str = "jax",
+) -> Array:
     """Filtered state probabilities h (T, K) of X (T, Din), emissions (means, covs) on the input
     dims: ``h_t(i) = P(s_t = i | x_1..x_t)`` (method.md §4, duration survival, not the pmf).
 
@@ -627,8 +556,17 @@ def forward_h(init, trans, dur_mean, dur_var, means, covs, X, d_max: int, backen
 
 @partial(jax.jit, static_argnames=("d_max", "backend"))
 def end_state_prob(
-    init, trans, dur_mean, dur_var, means, covs, X, length, d_max: int, backend: str = "jax"
-):
+    init: Array,
+    trans: Array,
+    dur_mean: Array,
+    dur_var: Array,
+    means: Array,
+    covs: Array,
+    X: Array,
+    length: int | Array,
+    d_max: int,
+    backend: str = "jax",
+) -> Array:
     """(K,) P(the last segment, ending exactly at sample ``length``, is state i | x_1..x_T):
     the normalised segment-end alpha_T of method.md §3-4 (the smoothed state at the end)."""
     _check_backend(backend)
@@ -640,7 +578,7 @@ def end_state_prob(
     return a / jnp.sum(a)
 
 
-def floor_covariances(covs, floor):
+def floor_covariances(covs: Array, floor: Array) -> Array:
     """Raise covariances (K, D, D) to ``Sigma >= diag(floor)`` (Loewner order), floor (D,) > 0.
 
     In the floor-scaled coordinates ``u = x / sqrt(floor)`` every eigenvalue below 1 is raised

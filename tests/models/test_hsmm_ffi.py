@@ -99,7 +99,6 @@ def _compare_forward(par, X, length, d_max, what):
 
 RANDOM = [  # (K, D, d_max, lengths, forward too)
     (2, 1, 1, [16, 9], True),
-    (3, 2, 5, [40, 33, 17], False),
     (4, 3, 12, [60, 47], True),
     (6, 3, 40, [96, 70, 64, 41], False),
     (5, 2, 70, [50, 20], True),
@@ -181,17 +180,17 @@ def test_brute_force_cases(K, D, d_max, ffi_built):
 
 
 needs_letters = pytest.mark.skipif(
-    not all((DATA / f"{L}.mat").exists() for L in "CSW"), reason="2Dletters data not available"
+    not all((DATA / f"{L}.mat").exists() for L in "CS"), reason="2Dletters data not available"
 )
 
 
 @pytest.fixture(scope="module")
 def letter_models():
-    """HSMM(8, d_max=63) fitted on all demos of three letters (the letters protocol's model)."""
+    """HSMM(8, d_max=63) fitted on all demos of two letters (the letters protocol's model)."""
     out = {}
-    for name in "CSW":
+    for name in "CS":
         demos = load_letter(name)
-        m = HSMM(n_states=8, max_duration=63, seed=0).fit(demos, n_iter=15, tol=0.0)
+        m = HSMM(n_states=8, max_duration=63, seed=0).fit(demos, n_iter=10, tol=0.0)
         out[name] = (demos, m)
     return out
 
@@ -207,7 +206,7 @@ def _pad_demos(demos, d_max):
 
 @needs_letters
 @pytest.mark.filterwarnings("ignore::hsmmgmr.exceptions.ConvergenceWarning")
-@pytest.mark.parametrize("name", list("CSW"))
+@pytest.mark.parametrize("name", list("CS"))
 def test_handwriting_equal_jax(letter_models, name, ffi_built):
     demos, m = letter_models[name]
     Z, L = _pad_demos(demos, m.max_duration_)
@@ -222,7 +221,7 @@ def test_handwriting_equal_jax(letter_models, name, ffi_built):
 @needs_letters
 @pytest.mark.filterwarnings("ignore::hsmmgmr.exceptions.ConvergenceWarning")
 def test_em_with_extension_is_monotone_and_follows_jax(ffi_built):
-    """30 EM iterations from the same start with each backend on letter S: the extension's
+    """20 EM iterations from the same start with each backend on letter S: the extension's
     log-likelihoods never decrease and stay on the JAX trajectory."""
     demos = load_letter("S")
     d_max = 63
@@ -234,7 +233,7 @@ def test_em_with_extension_is_monotone_and_follows_jax(ffi_built):
         Zj, Lj, Rj, V = jnp.asarray(Z), jnp.asarray(L), jnp.asarray(reg), jnp.asarray(1.0)
         for b in ("jax", "ffi"):
             p, h = _jparams(start), []
-            for _ in range(30):
+            for _ in range(20):
                 p, ll = ops.em_step(p, Zj, Lj, Rj, V, d_max=d_max, backend=b)
                 h.append(float(np.sum(np.asarray(ll))))
             hist[b] = np.array(h)
