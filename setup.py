@@ -51,7 +51,7 @@ class OptionalBuildExt(build_ext):
                 # -fopenmp-simd: vectorised reductions from `omp simd` without the OpenMP
                 # runtime; hidden visibility: only PyInit is exported
                 ext.extra_compile_args = ["-std=c++17", "-O3", "-fopenmp-simd"]
-                ext.extra_compile_args += ["-fvisibility=hidden", "-Wno-attributes"]
+                ext.extra_compile_args += ["-fvisibility=hidden", "-Wno-attributes", "-g0"]
                 # jaxlib's headers as system headers: their warnings are not ours
                 for inc in ext.include_dirs:
                     ext.extra_compile_args += ["-isystem", inc]
