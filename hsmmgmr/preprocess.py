@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["resample_uniform", "phase_variance", "motion_window"]
+__all__ = ["resample_uniform", "phase_variance", "motion_window", "training_data"]
 
 
 def resample_uniform(time: np.ndarray, y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -113,3 +113,66 @@ def motion_window(speed: np.ndarray, threshold: float) -> tuple[int, int]:
         return 0, speed.size
     idx = np.flatnonzero(speed >= threshold * peak)
     return int(idx[0]), int(idx[-1]) + 1
+
+
+def training_data(
+    times: Sequence[np.ndarray],
+    qs: Sequence[np.ndarray],
+    ks: Sequence[np.ndarray],
+    q_refs: Sequence[np.ndarray] | None = None,
+    dt: float | None = None,
+) -> tuple[float, list[np.ndarray], list[np.ndarray]]:
+    """Resample demonstrations onto one uniform grid and build the two models' data.
+
+    Parameters
+    ----------
+    times : M arrays (T_m,) [s]; qs : M arrays (T_m, J) [rad]; ks : M arrays (T_m, J)
+        [Nm/rad], on the same timestamps as ``qs``.
+    q_refs : optional M arrays (T_m, J): the reference the velocity is taken from (e.g.
+        :func:`hsmmgmr.robots.equilibrium.equilibrium_reference`); None -> ``qs``.
+    dt : grid step [s]; None -> the median sampling step of the demonstrations.
+
+    Returns
+    -------
+    dt : grid step [s]; z1 : M arrays (N_m, 2J) ``[q, dq]``; z2 : M arrays (N_m, 2J)
+    ``[q, k]``. ``dq`` is the central-difference derivative (``np.gradient``) of the
+    resampled reference (``q_refs`` or ``qs``); the inputs ``q`` are always ``qs``.
+    """
+    if not (len(times) == len(qs) == len(ks)) or len(qs) == 0:
+        raise ValueError(
+            f"need the same non-zero number of times, qs and ks; got "
+            f"{len(times)}, {len(qs)}, {len(ks)}"
+        )
+    J = np.asarray(qs[0]).shape[1] if np.ndim(qs[0]) == 2 else None
+    if J is None:
+        raise ValueError("qs[0] must be (T, J)")
+    for m, (t, q, k) in enumerate(zip(times, qs, ks, strict=True)):
+        t, q, k = np.asarray(t, float), np.asarray(q, float), np.asarray(k, float)
+        if q.ndim != 2 or q.shape[1] != J or q.shape[0] != t.size:
+            raise ValueError(f"demo {m}: q must be ({t.size}, {J}), got {q.shape}")
+        if k.shape != q.shape:
+            raise ValueError(f"demo {m}: stiffness must be {q.shape}, got {k.shape}")
+        for name, a in (("time", t), ("q", q), ("stiffness", k)):
+            if not np.all(np.isfinite(a)):
+                row = int(np.flatnonzero(~np.all(np.isfinite(a.reshape(a.shape[0], -1)), 1))[0])
+                raise ValueError(f"demo {m}: {name} has a non-finite value at row {row}")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"demo {m}: time must be strictly increasing")
+    if q_refs is not None:
+        if len(q_refs) != len(qs):
+            raise ValueError(f"got {len(q_refs)} q_refs for {len(qs)} demos")
+        for m, (q, r) in enumerate(zip(qs, q_refs, strict=True)):
+            if np.shape(r) != np.shape(q) or not np.all(np.isfinite(r)):
+                raise ValueError(f"demo {m}: q_ref must be finite with the shape of q")
+    if dt is None:
+        dt = float(np.median(np.concatenate([np.diff(np.asarray(t, float)) for t in times])))
+    z1, z2 = [], []
+    refs = qs if q_refs is None else q_refs
+    for t, q, k, r in zip(times, qs, ks, refs, strict=True):
+        _, q_u = resample_uniform(t, q, dt)
+        _, k_u = resample_uniform(t, k, dt)
+        _, r_u = resample_uniform(t, r, dt)
+        dq_u = np.gradient(r_u, dt, axis=0)
+        z1.append(np.hstack([q_u, dq_u]))
+        z2.append(np.hstack([q_u, k_u]))
+    return dt, z1, z2

@@ -25,7 +25,7 @@ from hsmmgmr._skill_io import FORMAT, VERSION, read_skill, write_skill
 from hsmmgmr.demo_stiffness import stiffness_from_emg
 from hsmmgmr.exceptions import NotFittedError
 from hsmmgmr.models import HSMM
-from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform
+from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform, training_data
 from hsmmgmr.robots.equilibrium import equilibrium_reference
 
 __all__ = [
@@ -200,45 +200,7 @@ class Skill:
         ``[q, k]``. ``dq`` is the central-difference derivative (``np.gradient``) of the
         resampled reference (``q_refs`` or ``qs``); the inputs ``q`` are always ``qs``.
         """
-        if not (len(times) == len(qs) == len(ks)) or len(qs) == 0:
-            raise ValueError(
-                f"need the same non-zero number of times, qs and ks; got "
-                f"{len(times)}, {len(qs)}, {len(ks)}"
-            )
-        J = np.asarray(qs[0]).shape[1] if np.ndim(qs[0]) == 2 else None
-        if J is None:
-            raise ValueError("qs[0] must be (T, J)")
-        for m, (t, q, k) in enumerate(zip(times, qs, ks, strict=True)):
-            t, q, k = np.asarray(t, float), np.asarray(q, float), np.asarray(k, float)
-            if q.ndim != 2 or q.shape[1] != J or q.shape[0] != t.size:
-                raise ValueError(f"demo {m}: q must be ({t.size}, {J}), got {q.shape}")
-            if k.shape != q.shape:
-                raise ValueError(f"demo {m}: stiffness must be {q.shape}, got {k.shape}")
-            for name, a in (("time", t), ("q", q), ("stiffness", k)):
-                if not np.all(np.isfinite(a)):
-                    row = int(np.flatnonzero(~np.all(np.isfinite(a.reshape(a.shape[0], -1)), 1))[0])
-                    raise ValueError(f"demo {m}: {name} has a non-finite value at row {row}")
-            if np.any(np.diff(t) <= 0):
-                raise ValueError(f"demo {m}: time must be strictly increasing")
-        if q_refs is not None:
-            if len(q_refs) != len(qs):
-                raise ValueError(f"got {len(q_refs)} q_refs for {len(qs)} demos")
-            for m, (q, r) in enumerate(zip(qs, q_refs, strict=True)):
-                if np.shape(r) != np.shape(q) or not np.all(np.isfinite(r)):
-                    raise ValueError(f"demo {m}: q_ref must be finite with the shape of q")
-        dt = self.dt
-        if dt is None:
-            dt = float(np.median(np.concatenate([np.diff(np.asarray(t, float)) for t in times])))
-        z1, z2 = [], []
-        refs = qs if q_refs is None else q_refs
-        for t, q, k, r in zip(times, qs, ks, refs, strict=True):
-            _, q_u = resample_uniform(t, q, dt)
-            _, k_u = resample_uniform(t, k, dt)
-            _, r_u = resample_uniform(t, r, dt)
-            dq_u = np.gradient(r_u, dt, axis=0)
-            z1.append(np.hstack([q_u, dq_u]))
-            z2.append(np.hstack([q_u, k_u]))
-        return dt, z1, z2
+        return training_data(times, qs, ks, q_refs, self.dt)
 
     # ------------------------------------------------------------------ training
     def fit_arrays(
