@@ -20,6 +20,11 @@ A calibration recording (rest or MVC) is the same format without joint columns; 
 Every error raised while reading is a :class:`CSVFormatError` whose message names the file, the
 row (1-based line number in the file, counting comment and header lines) and the column, and says
 what to change.
+
+Why this module is one file of more than 600 lines (the project's limit elsewhere): most of it
+is those messages and the checks behind them (delimiter and decimal-comma detection, "did you
+mean" suggestions, unit warnings, calibration checks), written next to the one parser whose
+rows and columns they name. Split, each check would need the parser's state passed around.
 """
 
 from __future__ import annotations
