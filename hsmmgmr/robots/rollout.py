@@ -12,9 +12,9 @@ The controller of eq. (22) is the :class:`~hsmmgmr.robots.controller.ImpedanceCo
 own step: at every policy tick its ``update`` (the damping design, recomputed when ``k``
 changed or ``q`` moved more than ``redesign_dq``; M(q) from MuJoCo's ``mj_fullM``) and at every
 physics step its ``apply`` with MuJoCo's bias torques after ``mj_step1`` (or Pinocchio's,
-``dynamics="pinocchio"``); the rollout holds no copy of the control law. Optional perturbations (:mod:`hsmmgmr.robots.perturbation`) add external forces
-after the controller's torque is written and before ``mj_step2``; the controller does not see
-them.
+``dynamics="pinocchio"``); the rollout holds no copy of the control law. Optional
+perturbations (:mod:`hsmmgmr.robots.perturbation`) add external forces after the controller's
+torque is written and before ``mj_step2``; the controller does not see them.
 
 A rollout that diverges (non-finite state, MuJoCo's bad-acceleration warning, or joint speeds
 above 10x the URDF limits) stops early: the log holds the samples before the divergence,

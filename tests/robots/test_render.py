@@ -73,8 +73,9 @@ def test_missing_backend_raises_a_clear_error(monkeypatch):
 
 def test_backend_fallback_is_probed_for_real_and_leaves_this_process_alone(capfd):
     # No stub: each backend is tried in its own interpreter. An unknown backend fails there
-    # (MuJoCo refuses the MUJOCO_GL value), and the probe must fall through to the same answer as without it;
-    # the environment of this process is unchanged and no traceback reaches its stderr.
+    # (MuJoCo refuses the MUJOCO_GL value), and the probe must fall through to the same answer
+    # as without it; the environment of this process is unchanged and no traceback reaches its
+    # stderr.
     import os
 
     from hsmmgmr.robots.render import probe_backends
