@@ -69,6 +69,7 @@ __all__ = [
     "closed_loop_damping_ratios",
     "damping_diagonal",
     "damping_eigen",
+    "gain_torque",
     "impedance_torque",
 ]
 
@@ -160,6 +161,22 @@ def _diagonal_gains(k: np.ndarray, M: np.ndarray, zeta: float) -> np.ndarray:
     return 2.0 * zeta * np.sqrt(np.maximum(k, 0.0) * np.diag(M))
 
 
+def gain_torque(G, err, h, tau_lo, tau_hi, buf, out=None) -> np.ndarray:
+    """Eq. (22) as one product: ``tau = G err + h`` clipped to ``[tau_lo, tau_hi]``.
+
+    ``G = [diag(k) | D]`` (n, 2n) and ``err = [q_cmd - q, dq_cmd - dq]`` (2n,): the one
+    implementation of eq. 22, used by :meth:`ImpedanceController.apply` (1 kHz, buffers
+    preallocated, no checks) and :func:`impedance_torque`. ``buf`` (n,) receives ``G err``;
+    the result goes to ``out`` if given.
+    """
+    tau = G.dot(err, buf)
+    tau += h
+    np.minimum(tau, tau_hi, out=tau)
+    if out is None:
+        return np.maximum(tau, tau_lo)
+    return np.maximum(tau, tau_lo, out=out)
+
+
 def impedance_torque(q, dq, q_cmd, dq_cmd, k, D, tau_dyn, tau_max=None) -> np.ndarray:
     """Eq. (22): ``K (q_cmd - q) + D (dq_cmd - dq) + tau_dyn``, clipped to ``+/- tau_max``.
 
@@ -179,12 +196,16 @@ def impedance_torque(q, dq, q_cmd, dq_cmd, k, D, tau_dyn, tau_max=None) -> np.nd
     Returns
     -------
     ndarray, shape (n,)
-        Joint torque command, N m.
+        Joint torque command, N m (through :func:`gain_torque`, the controller's own kernel).
     """
-    tau = k * (q_cmd - q) + D @ (dq_cmd - dq) + tau_dyn
-    if tau_max is not None:
-        tau = np.clip(tau, -tau_max, tau_max)
-    return tau
+    k = np.asarray(k, dtype=np.float64)
+    n = k.shape[0]
+    G = np.zeros((n, 2 * n))
+    G[:, :n].flat[:: n + 1] = k
+    G[:, n:] = np.asarray(D, dtype=np.float64)
+    err = np.concatenate([np.subtract(q_cmd, q), np.subtract(dq_cmd, dq)]).astype(np.float64)
+    hi = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, dtype=np.float64)
+    return gain_torque(G, err, np.asarray(tau_dyn, dtype=np.float64), -hi, hi, np.empty(n))
 
 
 def closed_loop_damping_ratios(k, M, D) -> np.ndarray:
@@ -428,12 +449,7 @@ class ImpedanceController:
         # 7-element ufunc call.
         np.subtract(q_cmd, q, self._err_q)
         np.subtract(dq_cmd, dq, self._err_dq)
-        tau = G.dot(self._err, self._tau)
-        tau += h
-        np.minimum(tau, self.tau_max, out=tau)
-        if out is None:
-            return np.maximum(tau, self._neg_tau_max)
-        return np.maximum(tau, self._neg_tau_max, out=out)
+        return gain_torque(G, self._err, h, self._neg_tau_max, self.tau_max, self._tau, out)
 
     def tick(self, q, dq, q_cmd, dq_cmd, k, M, h) -> np.ndarray:
         """Eq. (22) for one control tick, without input checks: :meth:`update` then :meth:`apply`.

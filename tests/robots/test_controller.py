@@ -427,3 +427,23 @@ def test_held_design_keeps_the_contact_results_of_the_per_tick_design(panda):
         else:
             dy = held.events["box_displacement"][1], ref.events["box_displacement"][1]
             assert abs(dy[0] - dy[1]) < 1e-3 and dy[1] > 0.05
+
+
+def test_apply_is_impedance_torque_with_the_held_design():
+    """The 1 kHz path and the stand-alone eq. 22 are one kernel (gain_torque): same torque."""
+    from hsmmgmr.robots.panda import Panda
+
+    rng = np.random.default_rng(3)
+    panda = Panda()
+    ctrl = ImpedanceController(panda)
+    q = panda.q_neutral if hasattr(panda, "q_neutral") else np.zeros(7)
+    k = rng.uniform(5, 80, 7)
+    M = panda.mass_matrix(q)
+    ctrl.design(q, k, M)
+    D = ctrl.damping_matrix(q, k)
+    for _ in range(5):
+        dq, qc, dqc, h = (rng.normal(size=7) for _ in range(4))
+        qm = q + 0.05 * rng.normal(size=7)
+        tau = ctrl.apply(qm, dq, qc, dqc, h)
+        ref = impedance_torque(qm, dq, qc, dqc, k, D, h, ctrl.tau_max)
+        np.testing.assert_allclose(tau, ref, rtol=1e-13, atol=1e-12)
