@@ -1,6 +1,7 @@
 """Cooperative holding with virtual force sensing (seed 002).
 
-``python -m experiments.cooperative_holding [--quick] [--out DIR] [--seed N] [--trials N]``
+``python -m experiments.cooperative_holding [--task 1d|3d] [--quick] [--out DIR] [--seed N]
+[--trials N] [--jobs N]``
 
 The Panda and a simulated person carry a 2 kg load; the robot feels the person only through
 sEMG (tapped-delay estimator fitted in a calibration phase), moves under the seed's admittance
@@ -26,12 +27,17 @@ def main(argv=None) -> int:
         "fixed estimator under sEMG drift, estimator + GPOMDP under drift, no estimator; "
         "seeded trials, 95 %% intervals, results.json, CSV tables and figures.",
     )
-    ap.add_argument("--task", choices=("1d", "3d"), default="1d", help="1d (section 3.3)")
-    ap.add_argument("--out", default="results/cooperative", help="output folder")
+    ap.add_argument(
+        "--task",
+        choices=("1d", "3d"),
+        default="1d",
+        help="1d: load height (section 3.3); 3d: reaching 0.2 m along x or z (section 4.3)",
+    )
+    ap.add_argument("--out", default=None, help="output folder (results/cooperative[_3d])")
     ap.add_argument("--seed", type=int, default=None, help="study seed (default 1)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (10)")
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
-    ap.add_argument("--quick", action="store_true", help="6 trials of 14 segments")
+    ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 12) segments")
     ap.add_argument(
         "--variant",
         choices=("delay", "activation"),
@@ -41,16 +47,14 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = ap.parse_args(argv)
-    if args.task == "3d":
-        ap.error(
-            "--task 3d (the seed's section 4.3 reaching task) is not implemented yet; "
-            "see docs/cooperative_holding.md, 'What is missing'"
-        )
+    if args.out is None:
+        args.out = "results/cooperative" + ("_3d" if args.task == "3d" else "")
     try:
         cfg = StudyConfig.make(
             quick=args.quick,
             trials=args.trials,
             seed=args.seed,
+            task=args.task,
             jobs=args.jobs,
             variant=args.variant,
             figures=not args.no_figures,

@@ -1,4 +1,9 @@
-"""One session of the cooperative-holding study (seed 002): calibration, then the 1-D task.
+"""One session of the cooperative-holding study (seed 002): calibration, then the task.
+
+Two tasks share this one code path (``SessionConfig.task_kind``): "1d", the seed's section
+3.3 (load height between three targets, a planar 4-muscle person, the force along z), and
+"3d", section 4.3 (reaching 0.2 m along x or z in 2.0 s, 2.5-s segments, the 3-DoF 8-muscle
+person of :class:`hsmmgmr.robots.cooperative.SpatialArm`, the 3-D force).
 
 A *trial* (session) of trial index ``i`` draws, from ``seed`` and ``i`` only, the person's
 calibration forces, the drift and every noise realisation, so every condition of trial ``i``
@@ -36,6 +41,8 @@ from hsmmgmr.robots.cooperative import (
     EMGModel,
     MuscleSet,
     PlanarArm,
+    SpatialArm,
+    muscle_set_3d,
     solve_transpose_2x2,
 )
 
@@ -51,6 +58,10 @@ CONDITION_LABELS = {
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 FS = 200.0
 SUB = 5  # physics steps per 200 Hz tick
+TASKS = ("1d", "3d")
+#: 3-D task geometry (docs/cooperative_holding.md): end-effector start, person's shoulder
+EE_START_3D = (0.45, 0.0, 0.45)
+SHOULDER_3D = (1.05, 0.15, 0.70)
 
 
 @dataclass
@@ -103,8 +114,52 @@ class SessionConfig:
     ik_damping: float = 0.01
     task: CooperativeTask = field(default_factory=CooperativeTask)
     muscles: MuscleSet = field(default_factory=MuscleSet)
+    #: "1d" (section 3.3) or "3d" (section 4.3); build a 3-D config with :meth:`for_task`
+    task_kind: str = "1d"
+    #: 3-D: distance of each reaching move, m (seed: 0.2)
+    reach_m: float = 0.2
+    #: 3-D: the person's shoulder (x, y, z), m
+    shoulder_3d: tuple[float, float, float] = SHOULDER_3D
+
+    @classmethod
+    def for_task(cls, task_kind: str = "1d", **kw) -> SessionConfig:
+        """Defaults of a task: "3d" sets 2.5-s segments with t_target = 2.0 s (seed section
+        4.3), the 3-D start pose and the eight-muscle person; ``kw`` override anything."""
+        if task_kind == "3d":
+            base = {
+                "segment_s": 2.5,
+                "move_s": 2.0,
+                "task": CooperativeTask(ee_start=EE_START_3D),
+                "muscles": muscle_set_3d(),
+            }
+            base.update(kw)
+            return cls(task_kind="3d", **base)
+        return cls(task_kind=task_kind, **kw)
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        """World axes the robot's admittance and the force estimate act along."""
+        return (2,) if self.task_kind == "1d" else (0, 1, 2)
+
+    @property
+    def n_channels(self) -> int:
+        return self.muscles.n_muscles
+
+    def arm(self) -> PlanarArm | SpatialArm:
+        """The person's arm of this task."""
+        if self.task_kind == "1d":
+            return PlanarArm(self.task.shoulder)
+        return SpatialArm(self.shoulder_3d)
 
     def __post_init__(self) -> None:
+        if self.task_kind not in TASKS:
+            raise ValueError(f"task_kind must be one of {TASKS}, got {self.task_kind!r}")
+        want = 4 if self.task_kind == "1d" else 8
+        if self.muscles.n_muscles != want:
+            raise ValueError(
+                f"muscles: the {self.task_kind} person needs {want} muscles (sEMG channels), "
+                f"got {self.muscles.n_muscles}"
+            )
         if self.variant not in ("delay", "activation"):
             raise ValueError(f"variant must be 'delay' or 'activation', got {self.variant!r}")
         for name in ("adm_mass", "segment_s", "move_s", "person_kp", "alpha_p"):
@@ -135,6 +190,23 @@ def target_sequence(task: CooperativeTask, n_segments: int) -> np.ndarray:
     return np.array([mid] + [cyc[k % 4] for k in range(n_segments)])
 
 
+def target_points(cfg: SessionConfig) -> np.ndarray:
+    """Load-centre targets (n_segments + 1, n_axes) m along :attr:`SessionConfig.axes`.
+
+    1-D: :func:`target_sequence`. 3-D: from the start point A the cycle A + reach x, A,
+    A + reach z, A (every move is ``reach_m`` along x or z, as the seed's Tasks 1 and 2)."""
+    if cfg.task_kind == "1d":
+        return target_sequence(cfg.task, cfg.n_segments)[:, None]
+    a = load_start(cfg.task)
+    cyc = (a + [cfg.reach_m, 0, 0], a, a + [0, 0, cfg.reach_m], a)
+    return np.array([a] + [cyc[k % 4] for k in range(cfg.n_segments)])
+
+
+def load_start(task: CooperativeTask) -> np.ndarray:
+    """Centre of the bar at the start pose, m (3,)."""
+    return np.asarray(task.ee_start, dtype=np.float64) + [0.5 * task.load_length, 0, 0]
+
+
 def min_jerk(t: float, t0: float, dur: float, z0: float, z1: float) -> tuple[float, float, float]:
     """Minimum-jerk position, velocity, acceleration from z0 to z1 over [t0, t0 + dur]."""
     s = min(max((t - t0) / dur, 0.0), 1.0)
@@ -149,25 +221,32 @@ def min_jerk(t: float, t0: float, dur: float, z0: float, z1: float) -> tuple[flo
 
 def reward(
     t: float,
-    z: float,
+    z,
     t_target: float,
-    z_target: float,
+    z_target,
     ddq: np.ndarray,
     m: np.ndarray,
     sigma: tuple[float, float],
     gamma_a: float,
     gamma_emg: float,
 ) -> float:
-    """Eq. (21) for the 1-D task: load state x = (t, z), target d = (t_target, z_target).
+    """Eq. (21): load state x = (t, z), target d = (t_target, z_target), ``z`` a height (1-D)
+    or a position (n,) m with ``Sigma = diag(sigma_t, sigma_p, ..., sigma_p)``.
 
-    ``N(x; d, diag(sigma)) - gamma_A sum_k exp(-ddq_k^2) - gamma_EMG sum_j m_j`` with the
-    2-D normal density (the seed's 4-D one has ``(2 pi)^2``; here the state has 2 entries).
+    ``N(x; d, Sigma) - gamma_A sum_k exp(-ddq_k^2) - gamma_EMG sum_j m_j`` with the
+    (1 + n)-D normal density (n = 3: the seed's ``(2 pi)^2 |Sigma|^(1/2)``).
     The second term is implemented as printed (a penalty that is largest for a still robot);
     docs/cooperative_holding.md discusses it.
     """
     st, sz = sigma
-    q = (t - t_target) ** 2 / st + (z - z_target) ** 2 / sz
-    dens = np.exp(-0.5 * q) / (2.0 * np.pi * np.sqrt(st * sz))
+    if np.ndim(z) == 0:
+        q = (t - t_target) ** 2 / st + (z - z_target) ** 2 / sz
+        dens = np.exp(-0.5 * q) / (2.0 * np.pi * np.sqrt(st * sz))
+    else:
+        d = np.asarray(z) - np.asarray(z_target)
+        n = d.size
+        q = (t - t_target) ** 2 / st + float(d @ d) / sz
+        dens = np.exp(-0.5 * q) / ((2.0 * np.pi) ** (0.5 * (1 + n)) * np.sqrt(st * sz**n))
     return float(dens - gamma_a * np.sum(np.exp(-(ddq**2))) - gamma_emg * np.sum(m))
 
 
@@ -200,13 +279,14 @@ class Calibration:
     rmse_force_z: float
 
     def envelope_stream(self) -> Envelope:
+        nc = int(self.scale.shape[0])
         if self.variant == "delay":
-            return Envelope("paper", fs=FS, n_channels=4, ma_window_s=5 / FS, lowpass_hz=3.6)
+            return Envelope("paper", fs=FS, n_channels=nc, ma_window_s=5 / FS, lowpass_hz=3.6)
         p = self.act_params
         return Envelope(
             "activation",
             fs=FS,
-            n_channels=4,
+            n_channels=nc,
             gamma1=p["gamma1"],
             gamma2=p["gamma2"],
             delay=p["delay"],
@@ -253,27 +333,59 @@ def _smooth_profile(rng, n: int, lo: float, hi: float, knot_s: float = 0.8) -> n
     return np.convolve(np.pad(y, (w, w), mode="edge"), np.ones(w) / w, mode="same")[w:-w]
 
 
-def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> Calibration:
+def force_from_torque(J: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Hand force ``J^-T tau`` (closed form for the planar arm's 2x2 ``J``)."""
+    if J.shape == (2, 2):
+        return solve_transpose_2x2(J, tau)
+    return np.linalg.solve(J.T, tau)
+
+
+def hand_coords(cfg: SessionConfig, p: np.ndarray):
+    """The arm's view of a world hand position: (x, z) for the planar arm, (x, y, z) in 3-D."""
+    return (p[0], p[2]) if cfg.task_kind == "1d" else p
+
+
+def calibration_postures(cfg: SessionConfig, rng: np.random.Generator) -> np.ndarray:
+    """Hand positions (calib_postures, 3) m of the calibration, shuffled: 1-D heights spanning
+    the targets at the start x; 3-D the corners and centre of the reaching square
+    (A, A + r x, A + r z, A + r (x + z), A + r (x + z) / 2) at the hand."""
+    task = cfg.task
+    if cfg.task_kind == "1d":
+        lo, _, hi = task.targets
+        heights = rng.permutation(np.linspace(lo - 0.01, hi + 0.01, cfg.calib_postures))
+        h = np.tile(task.hand_start, (len(heights), 1))
+        h[:, 2] = heights
+        return h
+    r = cfg.reach_m
+    off = np.array([[0, 0, 0], [r, 0, 0], [0, 0, r], [r, 0, r], [r / 2, 0, r / 2]])
+    idx = rng.permutation(np.arange(cfg.calib_postures) % len(off))
+    return task.hand_start + off[idx]
+
+
+def calibrate(cfg: SessionConfig, arm, rng: np.random.Generator) -> Calibration:
     """Isometric calibration: the person pushes in known directions at five postures.
 
-    The hand is held at ``calib_postures`` heights spanning the task (shuffled), pushing with
-    smooth random forces (vertical 0-25 N, horizontal +-5 N); sEMG without drift (s = 0).
+    The hand is held at ``calib_postures`` postures spanning the task
+    (:func:`calibration_postures`), pushing with smooth random forces (vertical 0-25 N,
+    horizontal +-5 N, along x only in 1-D, along x and y in 3-D); sEMG without drift (s = 0).
     The estimator maps the normalised envelopes to the two joint torques (teacher:
     ``J^T F`` of the true force and posture, the seed's inverse-dynamics teacher of eq. 6);
     the hand force is then ``J^-T tau`` from the posture (eq. 9's role). Fitted on the first
     80 % of the recording, scored on the last 20 % (a posture not in the fit).
     """
-    task, mus = cfg.task, cfg.muscles
+    mus = cfg.muscles
     per = int(cfg.calib_s_per_posture * FS)
-    lo, _, hi = task.targets
-    heights = rng.permutation(np.linspace(lo - 0.01, hi + 0.01, cfg.calib_postures))
+    hands = calibration_postures(cfg, rng)
     n = per * cfg.calib_postures
     fz = _smooth_profile(rng, n, 0.0, 25.0)
     fx = _smooth_profile(rng, n, -5.0, 5.0)
-    x_h = task.hand_start[0]
-    J_post = np.array([arm.jacobian(arm.ik((x_h, z))) for z in heights])
+    if cfg.task_kind == "1d":
+        F = np.stack([fx, fz], axis=1)
+    else:
+        F = np.stack([fx, _smooth_profile(rng, n, -5.0, 5.0), fz], axis=1)
+    J_post = np.array([arm.jacobian(arm.ik(hand_coords(cfg, h))) for h in hands])
     J = np.repeat(J_post, per, axis=0)
-    tau_des = np.einsum("tij,ti->tj", J, np.stack([fx, fz], axis=1))
+    tau_des = np.einsum("tij,ti->tj", J, F)
     e = mus.excitation(tau_des)
     b, a = mus.filter_coeffs()
     import scipy.signal
@@ -281,8 +393,9 @@ def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> C
     act = scipy.signal.lfilter(b, a, e, axis=0)
     tau = mus.torque(act)
     f_true = np.linalg.solve(np.transpose(J, (0, 2, 1)), tau[..., None])[..., 0]
-    drift0 = Drift.none()
-    emg = EMGModel(n, FS, seed=rng)
+    nc = cfg.n_channels
+    drift0 = Drift.none(nc)
+    emg = EMGModel(n, FS, seed=rng, n_channels=nc)
     raw = emg.batch(e, drift0.gains(0.0), drift0.mixing(0.0, emg.crosstalk))
     n_fit = int(0.8 * n)
     if cfg.variant == "delay":
@@ -295,7 +408,8 @@ def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> C
         env = envelope(raw, FS, kind="rectify_lowpass")
         scale = np.percentile(env[:n_fit], 95, axis=0)
         e_n = env / scale
-        p = fit_activation_filter(e_n[:n_fit, 2], tau[:n_fit, 1], FS)
+        # BB (channel 2) against the elbow torque (the last joint in both arms)
+        p = fit_activation_filter(e_n[:n_fit, 2], tau[:n_fit, -1], FS)
         feats = activation_filter(e_n, p.gamma1, p.gamma2, p.delay)
         est = TappedDelayEstimator(n_lags=1)
         act_params = {"gamma1": p.gamma1, "gamma2": p.gamma2, "delay": int(p.delay)}
@@ -306,8 +420,8 @@ def calibrate(cfg: SessionConfig, arm: PlanarArm, rng: np.random.Generator) -> C
 
     adj = np.atleast_1d(adjusted_r2(tau[n_fit:], tau_hat, est.n_features_))
     f_hat = np.linalg.solve(np.transpose(J[n_fit:], (0, 2, 1)), tau_hat[..., None])[..., 0]
-    r2_f = float(r2_score(f_true[n_fit:, 1], f_hat[:, 1]))
-    rmse_f = float(np.sqrt(np.mean((f_true[n_fit:, 1] - f_hat[:, 1]) ** 2)))
+    r2_f = float(r2_score(f_true[n_fit:, -1], f_hat[:, -1]))
+    rmse_f = float(np.sqrt(np.mean((f_true[n_fit:, -1] - f_hat[:, -1]) ** 2)))
     return Calibration(est, scale, cfg.variant, act_params, r2_t, adj, r2_f, rmse_f)
 
 
@@ -337,33 +451,44 @@ class RobotLoop:
         self.dq_cmd = np.zeros(7)
         self.k_joint = np.asarray(LIBFRANKA_K_GAINS, dtype=np.float64)
         self.m_share = 0.5 * task.load_mass if carry_share else 0.0
+        self.axes = list(cfg.axes)
+        na = len(self.axes)
+        one = np.ones(na)
         self.adm = (
-            np.array([cfg.adm_mass + cfg.adm_gain * 0.5 * task.load_mass]),
-            np.array([cfg.adm_damping]),
-            np.array([cfg.adm_stiffness]),
-            np.array([cfg.adm_gain]),
-            np.array([self.x0[2]]),
+            one * (cfg.adm_mass + cfg.adm_gain * 0.5 * task.load_mass),
+            one * cfg.adm_damping,
+            one * cfg.adm_stiffness,
+            one * cfg.adm_gain,
+            self.x0[self.axes].copy(),
         )
-        self.z_ref = np.array([self.x0[2]])
-        self.v_ref = np.zeros(1)
-        self.a_ref = np.zeros(1)
+        self.z_ref = self.x0[self.axes].copy()
+        self.v_ref = np.zeros(na)
+        self.a_ref = np.zeros(na)
         self.tau_ff = np.zeros(7)
         self.dt_slow = SUB * scene.dt
 
-    def reference(self, force_error: float | None) -> None:
-        """Admittance step on ``force_error`` (N; None: no input, hold), IK, feed-forward."""
+    def reference(self, force_error) -> None:
+        """Admittance step on ``force_error`` (N, float or (n_axes,); None: no input, hold),
+        IK, feed-forward."""
         cfg, panda = self.cfg, self.panda
         if force_error is not None:
+            u = np.atleast_1d(np.asarray(force_error, dtype=np.float64))
             self.z_ref, self.v_ref, self.a_ref = admittance_step(
-                self.z_ref, self.v_ref, np.array([force_error]), self.dt_slow, *self.adm
+                self.z_ref, self.v_ref, u, self.dt_slow, *self.adm
             )
         p_cmd, R_cmd = panda.fk(self.q_cmd)
-        e_p = np.array([self.x0[0], self.x0[1], self.z_ref[0]]) - p_cmd
+        p_ref = self.x0.copy()
+        p_ref[self.axes] = self.z_ref
+        v_ref = np.zeros(3)
+        v_ref[self.axes] = self.v_ref
+        g_a = np.array([0.0, 0.0, GRAVITY])
+        g_a[self.axes] += self.a_ref
+        e_p = p_ref - p_cmd
         e_r = rotation_error(R_cmd, R_DOWN)
-        v6 = np.concatenate([[0.0, 0.0, self.v_ref[0]] + cfg.ik_gain * e_p, cfg.ik_gain * e_r])
+        v6 = np.concatenate([v_ref + cfg.ik_gain * e_p, cfg.ik_gain * e_r])
         self.dq_cmd = dls_joint_velocity(panda.jacobian(self.q_cmd), v6, cfg.ik_damping)
         Jr = panda.jacobian(self.sc.data.qpos[:7].copy())
-        self.tau_ff = Jr[:3].T @ np.array([0.0, 0.0, self.m_share * (GRAVITY + self.a_ref[0])])
+        self.tau_ff = Jr[:3].T @ (self.m_share * g_a)
 
     def run(self, hand_force: np.ndarray | None = None) -> None:
         """The 1 kHz joint impedance of eq. (22) for one 200 Hz period."""
@@ -437,27 +562,29 @@ def run_session(
     task, mus = cfg.task, cfg.muscles
     ws = workspace(cfg)
     sc, ctrl = ws.scene, ws.ctrl
-    arm = PlanarArm(task.shoulder)
+    arm = cfg.arm()
+    nc, axes = cfg.n_channels, list(cfg.axes)
+    na = len(axes)
     cal = calibrate(cfg, arm, trial_rng(seed, trial, 0))
     drifting = condition in ("drift", "drift+gpomdp")
-    drift = Drift.draw(trial_rng(seed, trial, 1), magnitude=cfg.drift_magnitude)
+    drift = Drift.draw(trial_rng(seed, trial, 1), magnitude=cfg.drift_magnitude, n_channels=nc)
     if not drifting:
-        drift = Drift.none()
+        drift = Drift.none(nc)
     n_ticks = int(round(cfg.n_segments * cfg.segment_s * FS))
-    emg = EMGModel(n_ticks, FS, seed=trial_rng(seed, trial, 2))
+    emg = EMGModel(n_ticks, FS, seed=trial_rng(seed, trial, 2), n_channels=nc)
     prng = trial_rng(seed, trial, 4)
     kp, kd = (
         g * prng.uniform(1 - cfg.person_spread, 1 + cfg.person_spread)
         for g in (cfg.person_kp, cfg.person_kd)
     )
-    motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, 4))
+    motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, nc))
     learner = None
     seg_ticks = int(round(cfg.segment_s * FS))
     n_phases = max(1, seg_ticks // cfg.policy_ticks)
     if condition == "drift+gpomdp":
         learner = GPOMDP(
-            4,
-            1,
+            nc,
+            na,
             alpha_p=cfg.alpha_p,
             # beta is per 200 Hz tick (the sEMG rate): its 0.5 s memory is kept per decision
             beta=cfg.beta**cfg.policy_ticks,
@@ -470,23 +597,24 @@ def run_session(
     b_act, a_act = mus.filter_coeffs()
     d_act = len(b_act) - 1
     alpha_act = b_act[-1]
-    e_buf = np.zeros((d_act + 1, 4))
-    u1 = np.zeros(4)
-    u2 = np.zeros(4)
-    targets = target_sequence(task, cfg.n_segments)
+    e_buf = np.zeros((d_act + 1, nc))
+    u1 = np.zeros(nc)
+    u2 = np.zeros(nc)
+    targets = target_points(cfg)
 
     sc.reset()
     robot = RobotLoop(sc, ctrl, cfg, carry_share=True)
-    share = task.share_force
+    share = task.share_force * (np.array(axes) == 2)
     m_load = task.load_mass
+    hand_off = task.hand_start - load_start(task)
     x_h0 = task.hand_start[0]
-    a_pol = cfg.action_offset
+    g_z = np.array([0.0, 0.0, GRAVITY])
+    a_pol = np.full(na, cfg.action_offset)
     r_acc = 0.0
     hand_force = np.zeros(3)
 
-    cols = (
-        "t z_load z_des z_ref f_true f_est f_inp action reward effort a0 a1 a2 a3 m0 m1 m2 m3"
-    ).split()
+    cols = ["t"] + log_columns(cfg) + ["reward", "effort"]
+    cols += [f"a{i}" for i in range(nc)] + [f"m{i}" for i in range(nc)]
     log = np.zeros((n_ticks, len(cols)))
     diverged_at = None
     try:
@@ -494,39 +622,51 @@ def run_session(
             t = k / FS
             seg = min(int(t // cfg.segment_s), cfg.n_segments - 1)
             t0 = seg * cfg.segment_s
-            z_d, v_d, acc_d = min_jerk(t, t0, cfg.move_s, targets[seg], targets[seg + 1])
+            p_d, v_d, acc_d = min_jerk(t, t0, cfg.move_s, targets[seg], targets[seg + 1])
+            p_d, v_d, acc_d = (
+                np.broadcast_to(np.asarray(x, float), (na,)) for x in (p_d, v_d, acc_d)
+            )
             # --- measurements (motion capture of the hand, robot encoders, validation sensor)
             hp, hv = sc.hand_pos(), sc.hand_vel()
-            theta = arm.ik((hp[0], hp[2]))
+            theta = arm.ik(hand_coords(cfg, hp))
             Jh = arm.jacobian(theta)
-            f_true = float(sc.hand_force()[2])
-            z_load = float(sc.load_pos()[2])
+            f_true = sc.hand_force()[axes]
+            p_load = sc.load_pos()[axes]
             # --- the person: intended force, muscles, activation dynamics, hand force
             s_drift = float(drift.level(t))
-            fz_des = 0.5 * m_load * (GRAVITY + acc_d) + kp * (z_d - hp[2])
-            fz_des += kd * (v_d - hv[2])
-            fx_des = cfg.person_kx * (x_h0 - hp[0]) - cfg.person_dx * hv[0]
-            tau_des = Jh.T @ np.array([fx_des, fz_des])
+            if na == 1:
+                fz_des = 0.5 * m_load * (GRAVITY + acc_d[0]) + kp * (p_d[0] - hp[2])
+                fz_des += kd * (v_d[0] - hv[2])
+                fx_des = cfg.person_kx * (x_h0 - hp[0]) - cfg.person_dx * hv[0]
+                f_des = np.array([fx_des, fz_des])
+            else:
+                # the seed's f_u = m/2 (g + a) along the plan, plus the person's feedback
+                f_des = 0.5 * m_load * (g_z + acc_d) + kp * (p_d + hand_off - hp)
+                f_des += kd * (v_d - hv)
+            tau_des = Jh.T @ f_des
             exc = mus.excitation(tau_des, drift.cocontraction_rise * s_drift)
             exc = np.clip(exc * motor[k], 0.0, 1.0)
             e_buf[1:] = e_buf[:-1]
             e_buf[0] = exc
             u = alpha_act * e_buf[d_act] - a_act[1] * u1 - a_act[2] * u2
             u2, u1 = u1, u
-            f_mus = solve_transpose_2x2(Jh, mus.torque(u))
-            hand_force[0], hand_force[2] = f_mus[0], f_mus[1]
+            f_mus = force_from_torque(Jh, mus.torque(u))
+            if na == 1:
+                hand_force[0], hand_force[2] = f_mus[0], f_mus[1]
+            else:
+                hand_force[:] = f_mus
             # --- sEMG, envelope, force estimate (eq. 14 on the torques, eq. 9's posture map)
             raw = emg.sample(k, exc, drift.gains(s_drift), drift.mixing(s_drift, emg.crosstalk))
             env = env_stream.process(raw[None, :])[0]
             m = env if cal.variant == "activation" else env / cal.scale
             tau_est = est.update(m)
-            f_est = float(solve_transpose_2x2(Jh, tau_est)[1])
+            f_est = force_from_torque(Jh, tau_est)[-na:]
             # --- learner: reward of the state reached by the previous action, then a new action
             r = reward(
                 t,
-                z_load,
+                p_load[0] if na == 1 else p_load,
                 t0 + cfg.move_s,
-                targets[seg + 1],
+                targets[seg + 1][0] if na == 1 else targets[seg + 1],
                 sc.data.qacc[:7],
                 m,
                 cfg.reward_sigma,
@@ -540,25 +680,25 @@ def run_session(
                         ((k - 1) % seg_ticks) // cfg.policy_ticks if cfg.baseline == "phase" else 0
                     )
                     learner.update(r_acc / cfg.policy_ticks, phase=min(phase, n_phases - 1))
-                a_pol = float(learner.act(m)[0])
+                a_pol = learner.act(m)
                 r_acc = 0.0
             # --- robot: admittance reference, differential IK, feed-forward of its share
             if condition == "oracle":
                 f_inp = f_true
             elif condition == "no-estimator":
-                f_inp = share  # nothing drives the admittance: the robot holds its height
+                f_inp = share  # nothing drives the admittance: the robot holds its pose
             else:
                 f_inp = f_est + a_pol
             robot.reference(f_inp - share if condition != "no-estimator" else None)
             log[k] = (
                 t,
-                z_load,
-                z_d,
-                robot.z_ref[0],
-                f_true,
-                f_est,
-                f_inp,
-                a_pol,
+                *p_load,
+                *p_d,
+                *robot.z_ref,
+                *f_true,
+                *f_est,
+                *f_inp,
+                *a_pol,
                 r,
                 float(u @ u),
                 *u,
@@ -613,39 +753,82 @@ SUMMARY_KEYS = (
 )
 
 
+def axis_names(cfg: SessionConfig) -> list[str]:
+    """Names of the task axes: ["z"] (1-D) or ["x", "y", "z"]."""
+    return ["xyz"[a] for a in cfg.axes]
+
+
+def log_columns(cfg: SessionConfig) -> list[str]:
+    """Per-axis log columns: load position, plan, robot reference, true/estimated/input
+    force, learner action (``z_load``, ..., ``f_true_z``, ...)."""
+    ax = axis_names(cfg)
+    out = []
+    for q in ("{}_load", "{}_des", "{}_ref", "f_true_{}", "f_est_{}", "f_inp_{}", "action_{}"):
+        out += [q.format(a) for a in ax]
+    return out
+
+
 def summarise(log: np.ndarray, cols: list[str], targets: np.ndarray, cfg: SessionConfig) -> dict:
-    """Metrics of one session (definitions in docs/cooperative_holding.md)."""
+    """Metrics of one session (definitions in docs/cooperative_holding.md).
+
+    Errors are Euclidean over the task axes (1-D: the height error); force errors over the
+    force vector along the task axes; ``force_r2`` pools the axes (1 - SS_res / SS_tot with
+    each axis about its own mean; 1-D: the R^2 of the vertical force); the person's mean
+    force is the mean vertical force (1-D) or the mean force magnitude (3-D)."""
     c = {name: i for i, name in enumerate(cols)}
+    ax = axis_names(cfg)
+
+    def block(q: str) -> np.ndarray:
+        return log[:, [c[q.format(a)] for a in ax]]
+
     t = log[:, c["t"]]
     seg_n = int(round(cfg.segment_s * FS))
-    err = log[:, c["z_load"]] - log[:, c["z_des"]]
+    p_load = block("{}_load")
+    err2 = np.sum((p_load - block("{}_des")) ** 2, axis=1)
     ev = t >= cfg.segment_s  # the first segment is the start-up
     last = t >= (cfg.n_segments - max(1, cfg.n_segments // 3)) * cfg.segment_s
-    f_true, f_est, f_inp = log[:, c["f_true"]], log[:, c["f_est"]], log[:, c["f_inp"]]
+    f_true, f_est, f_inp = block("f_true_{}"), block("f_est_{}"), block("f_inp_{}")
+    fe2 = np.sum((f_est - f_true) ** 2, axis=1)
+    fi2 = np.sum((f_inp - f_true) ** 2, axis=1)
     rows = []
     for s in range(cfg.n_segments):
         sl = slice(s * seg_n, (s + 1) * seg_n)
+        d_end = p_load[sl][-1] - targets[s + 1]
+        move = targets[s + 1] - targets[s]
         rows.append(
             {
                 "segment": s,
+                "axis": ax[int(np.argmax(np.abs(move)))] if np.any(move) else "-",
                 "reward": float(np.sum(log[sl, c["reward"]])),
-                "rms_error_m": float(np.sqrt(np.mean(err[sl] ** 2))),
-                "final_error_m": float(abs(log[sl, c["z_load"]][-1] - targets[s + 1])),
-                "force_rmse_n": float(np.sqrt(np.mean((f_est[sl] - f_true[sl]) ** 2))),
+                "rms_error_m": float(np.sqrt(np.mean(err2[sl]))),
+                "final_error_m": float(np.sqrt(np.sum(d_end**2))),
+                "final_error_axes_m": [float(v) for v in d_end],
+                "force_rmse_n": float(np.sqrt(np.mean(fe2[sl]))),
                 "effort": float(np.mean(log[sl, c["effort"]])),
             }
         )
     fe = [r["final_error_m"] for r in rows[1:]]
-    return {
-        "rms_error_m": float(np.sqrt(np.mean(err[ev] ** 2))),
+    if len(ax) == 1:
+        r2 = float(r2_score(f_true[ev, 0], f_est[ev, 0]))
+        f_person = float(np.mean(f_true[ev, 0]))
+    else:
+        ss_res = np.sum((f_true[ev] - f_est[ev]) ** 2)
+        ss_tot = np.sum((f_true[ev] - f_true[ev].mean(axis=0)) ** 2)
+        r2 = float(1.0 - ss_res / ss_tot)
+        f_person = float(np.mean(np.sqrt(np.sum(f_true[ev] ** 2, axis=1))))
+    out = {
+        "rms_error_m": float(np.sqrt(np.mean(err2[ev]))),
         "final_error_m": float(np.mean(fe)),
-        "rms_error_last_m": float(np.sqrt(np.mean(err[last] ** 2))),
-        "person_mean_force_n": float(np.mean(f_true[ev])),
+        "rms_error_last_m": float(np.sqrt(np.mean(err2[last]))),
+        "person_mean_force_n": f_person,
         "person_effort": float(np.mean(log[ev, c["effort"]])),
-        "force_rmse_n": float(np.sqrt(np.mean((f_est[ev] - f_true[ev]) ** 2))),
-        "force_r2": float(r2_score(f_true[ev], f_est[ev])),
-        "input_rmse_n": float(np.sqrt(np.mean((f_inp[ev] - f_true[ev]) ** 2))),
-        "input_rmse_last_n": float(np.sqrt(np.mean((f_inp[last] - f_true[last]) ** 2))),
+        "force_rmse_n": float(np.sqrt(np.mean(fe2[ev]))),
+        "force_r2": r2,
+        "input_rmse_n": float(np.sqrt(np.mean(fi2[ev]))),
+        "input_rmse_last_n": float(np.sqrt(np.mean(fi2[last]))),
         "reward_total": float(np.sum(log[ev, c["reward"]])),
         "segments": rows,
     }
+    for i, a in enumerate(ax):
+        out[f"force_rmse_{a}_n"] = float(np.sqrt(np.mean((f_est[ev, i] - f_true[ev, i]) ** 2)))
+    return out

@@ -18,7 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from experiments.common import mean_interval
-from experiments.coop.sim import CONDITION_LABELS, CONDITIONS, SessionConfig, run_session
+from experiments.coop.sim import (
+    CONDITION_LABELS,
+    CONDITIONS,
+    TASKS,
+    SessionConfig,
+    run_session,
+)
 
 #: Per-trial metrics summarised with a 95 % interval over trials.
 METRICS = (
@@ -32,16 +38,20 @@ METRICS = (
     "input_rmse_n",
     "input_rmse_last_n",
     "reward_total",
+    "force_rmse_z_n",
 )
 
 
 @dataclass
 class StudyConfig:
-    """What to run. ``quick``: 6 trials of 14 segments (the test-suite size)."""
+    """What to run. ``task``: "1d" (section 3.3, 20 segments of 2 s) or "3d" (section 4.3,
+    16 segments of 2.5 s). ``quick``: 6 trials of 14 (1-D) or 12 (3-D) segments (the
+    test-suite size)."""
 
     seed: int = 1
     trials: int = 10
-    n_segments: int = 20
+    n_segments: int | None = None
+    task: str = "1d"
     jobs: int = 0
     variant: str = "delay"
     figures: bool = True
@@ -52,8 +62,12 @@ class StudyConfig:
         cls, *, quick: bool = False, trials: int | None = None, seed: int | None = None, **kw
     ) -> StudyConfig:
         cfg = cls(**kw)
+        if cfg.task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {cfg.task!r}")
+        if cfg.n_segments is None:
+            cfg.n_segments = 20 if cfg.task == "1d" else 16
         if quick:
-            cfg.trials, cfg.n_segments = 6, 14
+            cfg.trials, cfg.n_segments = 6, (14 if cfg.task == "1d" else 12)
         if trials is not None:
             cfg.trials = int(trials)
         if seed is not None:
@@ -66,7 +80,7 @@ class StudyConfig:
         return cfg
 
     def session(self) -> SessionConfig:
-        return SessionConfig(n_segments=self.n_segments, variant=self.variant)
+        return SessionConfig.for_task(self.task, n_segments=self.n_segments, variant=self.variant)
 
 
 def _job(args: tuple) -> dict:
@@ -104,7 +118,7 @@ def run_jobs(cfg: StudyConfig, log=print) -> list[dict]:
 
 def _report(r: dict, done: int, total: int, t0: float, log) -> None:
     log(
-        f"[coop] trial {r['trial']:>2} {r['condition']:>13}: height RMS "
+        f"[coop] trial {r['trial']:>2} {r['condition']:>13}: load error RMS "
         f"{100 * r['rms_error_m']:5.2f} cm, force RMSE {r['force_rmse_n']:5.2f} N "
         f"({done}/{total}, {time.perf_counter() - t0:5.1f} s)"
     )
@@ -139,6 +153,7 @@ def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
                     "segment": s,
                     "reward": _interval([r["segments"][s]["reward"] for r in ok]),
                     "final_error_m": _interval([r["segments"][s]["final_error_m"] for r in ok]),
+                    "axis": ok[0]["segments"][s]["axis"] if ok else None,
                     "rms_error_m": _interval([r["segments"][s]["rms_error_m"] for r in ok]),
                     "force_rmse_n": _interval([r["segments"][s]["force_rmse_n"] for r in ok]),
                 }
@@ -146,27 +161,35 @@ def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
             ],
         }
     comp = {}
-    if all(c in by for c in ("fixed", "drift", "drift+gpomdp")):
+    if all(c in by for c in ("fixed", "drift")):
+        with_g = "drift+gpomdp" in by
         for metric in ("rms_error_last_m", "input_rmse_last_n", "rms_error_m"):
+            third = by["drift+gpomdp"] if with_g else by["drift"]
+            rows = zip(by["fixed"], by["drift"], third, strict=True)
             pairs = [
                 (a[metric], b[metric], g[metric])
-                for a, b, g in zip(by["fixed"], by["drift"], by["drift+gpomdp"], strict=True)
+                for a, b, g in rows
                 if not (a.get("diverged") or b.get("diverged") or g.get("diverged"))
             ]
             p = np.array(pairs)
             if p.shape[0] < 2:
                 continue
             loss = p[:, 1] - p[:, 0]
-            gain = p[:, 1] - p[:, 2]
-            comp[metric] = {
+            d = {
                 "drift_minus_fixed": _interval(loss),
-                "drift_minus_gpomdp": _interval(gain),
                 # scale-free paired effects: the drift's size differs a lot between trials
                 "log_drift_over_fixed": _interval(np.log(p[:, 1] / p[:, 0])),
-                "log_drift_over_gpomdp": _interval(np.log(p[:, 1] / p[:, 2])),
-                "recovered_fraction": float(gain.mean() / loss.mean()) if loss.mean() else None,
-                "recovered_fraction_per_trial": _interval(gain / loss),
+                "pairs": int(p.shape[0]),
             }
+            if with_g:
+                gain = p[:, 1] - p[:, 2]
+                d.update(
+                    drift_minus_gpomdp=_interval(gain),
+                    log_drift_over_gpomdp=_interval(np.log(p[:, 1] / p[:, 2])),
+                    recovered_fraction=float(gain.mean() / loss.mean()) if loss.mean() else None,
+                    recovered_fraction_per_trial=_interval(gain / loss),
+                )
+            comp[metric] = d
     return {"conditions": conds, "comparison": comp}
 
 
@@ -196,12 +219,12 @@ def write_csv(results: dict, out: Path) -> list[Path]:
     p = out / "learning_curve.csv"
     with p.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["condition", "segment", "quantity", "mean", "ci95_lo", "ci95_hi"])
+        w.writerow(["condition", "segment", "axis", "quantity", "mean", "ci95_lo", "ci95_hi"])
         for c, d in results["conditions"].items():
             for row in d["learning_curve"]:
                 for q in ("reward", "final_error_m", "rms_error_m", "force_rmse_n"):
                     iv = row[q]
-                    w.writerow([c, row["segment"], q, iv["mean"], iv["lo"], iv["hi"]])
+                    w.writerow([c, row["segment"], row["axis"], q, iv["mean"], iv["lo"], iv["hi"]])
     paths.append(p)
     return paths
 
@@ -209,7 +232,7 @@ def write_csv(results: dict, out: Path) -> list[Path]:
 def format_tables(results: dict) -> str:
     """Plain-text table of the per-condition intervals and the paired comparison."""
     cols = [
-        ("rms_error_m", "height RMS cm", 100.0),
+        ("rms_error_m", "load err RMS cm", 100.0),
         ("rms_error_last_m", "last-third cm", 100.0),
         ("final_error_m", "final err cm", 100.0),
         ("person_mean_force_n", "person F N", 1.0),
@@ -228,6 +251,13 @@ def format_tables(results: dict) -> str:
                 cells.append(f"{s * iv['mean']:7.3f} [{s * iv['lo']:6.3f},{s * iv['hi']:6.3f}]")
         lines.append(f"{d['label']:<33} " + " | ".join(cells))
     for metric, d in results["comparison"].items():
+        if "drift_minus_gpomdp" not in d:
+            a, la = d["drift_minus_fixed"], d["log_drift_over_fixed"]
+            lines.append(
+                f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}] "
+                f"(log ratio {la['mean']:.3f} [{la['lo']:.3f}, {la['hi']:.3f}])"
+            )
+            continue
         a, b = d["drift_minus_fixed"], d["drift_minus_gpomdp"]
         la, lb = d["log_drift_over_fixed"], d["log_drift_over_gpomdp"]
         frac = d["recovered_fraction"]
@@ -268,6 +298,7 @@ def run_study(cfg: StudyConfig, out_dir, log=print) -> dict:
         "seed": cfg.seed,
         "trials": cfg.trials,
         "n_segments": cfg.n_segments,
+        "task": cfg.task,
         "variant": cfg.variant,
         "conditions": list(cfg.conditions),
         "session": cfg.session().to_dict(),

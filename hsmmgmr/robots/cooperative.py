@@ -35,11 +35,14 @@ from hsmmgmr.robots.panda import Panda
 from hsmmgmr.robots.person import (
     GRAVITY,
     MUSCLES,
+    MUSCLES_3D,
     Drift,
     EMGModel,
     MuscleSet,
     PlanarArm,
+    SpatialArm,
     muscle_excitation,
+    muscle_set_3d,
     solve_transpose_2x2,
 )
 
@@ -50,9 +53,12 @@ __all__ = [
     "CooperativeTask",
     "Drift",
     "EMGModel",
+    "MUSCLES_3D",
     "MuscleSet",
     "PlanarArm",
+    "SpatialArm",
     "muscle_excitation",
+    "muscle_set_3d",
     "solve_transpose_2x2",
 ]
 

@@ -52,12 +52,31 @@ def test_bad_configuration_raises_naming_it():
         SessionConfig(variant="nn")
 
 
-def test_cli_refuses_the_missing_3d_task(capsys):
-    from experiments.cooperative_holding import main
+def test_3d_configuration_checks_name_the_bad_setting():
+    from experiments.coop.study import StudyConfig
+    from hsmmgmr.robots.cooperative import MuscleSet
 
-    with pytest.raises(SystemExit):
-        main(["--task", "3d"])
-    assert "not implemented" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="muscles"):
+        SessionConfig.for_task("3d", muscles=MuscleSet())  # 4 muscles for the 8-channel task
+    with pytest.raises(ValueError, match="task_kind"):
+        SessionConfig(task_kind="2d")
+    with pytest.raises(ValueError, match="task"):
+        StudyConfig.make(task="2d")
+    cfg = SessionConfig.for_task("3d")
+    assert (cfg.segment_s, cfg.move_s, cfg.n_channels, cfg.axes) == (2.5, 2.0, 8, (0, 1, 2))
+
+
+def test_3d_targets_are_moves_of_0_2_m_along_x_or_z():
+    from experiments.coop.sim import load_start, target_points
+
+    cfg = SessionConfig.for_task("3d", n_segments=8)
+    pts = target_points(cfg)
+    assert pts.shape == (9, 3)
+    np.testing.assert_allclose(pts[0], load_start(cfg.task))
+    steps = np.diff(pts, axis=0)
+    np.testing.assert_allclose(np.linalg.norm(steps, axis=1), 0.2)
+    assert np.all(steps[:, 1] == 0) and np.all(np.count_nonzero(steps, axis=1) == 1)
+    assert set(np.flatnonzero(steps[0])) == {0} and set(np.flatnonzero(steps[2])) == {2}
 
 
 @pytest.fixture(scope="module")
@@ -124,3 +143,35 @@ def test_activation_variant_runs_a_session():
     assert not r["diverged"]
     assert np.isfinite(r["rms_error_m"]) and np.isfinite(r["force_rmse_n"])
     assert len(r["learner_w"][0]) == 5  # 4 activation weights + the spread parameter
+
+
+@pytest.fixture(scope="module")
+def quick3d(tmp_path_factory):
+    """The 3-D task, --quick size, conditions 2 and 3 only (the test's time budget)."""
+    from experiments.coop.study import StudyConfig, run_study
+
+    out = tmp_path_factory.mktemp("coop3d")
+    cfg = StudyConfig.make(quick=True, task="3d", jobs=2, conditions=("fixed", "drift"))
+    return run_study(cfg, out, log=lambda *_: None), out
+
+
+def test_quick_3d_run_has_finite_statistics_and_outputs(quick3d):
+    res, out = quick3d
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["task"] == "3d"
+    fixed = data["conditions"]["fixed"]
+    assert fixed["diverged"] == 0
+    for m in ("rms_error_m", "final_error_m", "person_mean_force_n", "force_rmse_n", "force_r2"):
+        iv = fixed["metrics"][m]
+        assert iv["n"] == 6 and np.isfinite([iv["lo"], iv["mean"], iv["hi"]]).all(), m
+    lc = fixed["learning_curve"]
+    assert {r["axis"] for r in lc} == {"x", "z"}
+    for name in ("height_vs_target.png", "force_estimate.png", "learning_curve.png"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_quick_3d_drift_is_worse_than_the_fixed_estimator(quick3d):
+    res, _ = quick3d
+    comp = res["comparison"]["rms_error_m"]
+    # condition 3 worse than 2: paired log ratio of the reaching error, 95 % interval above 0
+    assert comp["log_drift_over_fixed"]["lo"] > 0.0, comp

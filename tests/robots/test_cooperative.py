@@ -7,12 +7,16 @@ from hsmmgmr.robots.admittance import step_response_1d
 from hsmmgmr.robots.controller import LIBFRANKA_K_GAINS, ImpedanceController
 from hsmmgmr.robots.cooperative import (
     GRAVITY,
+    MUSCLES_3D,
     CooperativeScene,
     CooperativeTask,
     Drift,
+    EMGModel,
     MuscleSet,
     PlanarArm,
+    SpatialArm,
     muscle_excitation,
+    muscle_set_3d,
     solve_transpose_2x2,
 )
 
@@ -141,3 +145,67 @@ def test_robot_loop_follows_the_admittance_closed_form():
     tol = a_max / lam + 0.01 * abs(ref[-1])
     assert tol < 0.1 * abs(ref[-1])  # the bound is meaningful against the 0.19 m travel
     assert np.max(np.abs(r["z"] - r["z0"] - ref)) < tol
+
+
+def _numeric_jacobian(f, th, h=1e-6):
+    return np.column_stack([(f(th + h * e) - f(th - h * e)) / (2 * h) for e in np.eye(len(th))])
+
+
+def test_spatial_arm_ik_forward_and_jacobian():
+    arm = SpatialArm((1.05, 0.15, 0.70))
+    for hand in ([0.75, 0.0, 0.45], [0.95, 0.0, 0.45], [0.75, 0.0, 0.65], [0.8, 0.3, 0.6]):
+        th = arm.ik(hand)
+        np.testing.assert_allclose(arm.forward(th), hand, atol=1e-12)
+        assert th[2] > 0  # elbow flexed
+        np.testing.assert_allclose(arm.jacobian(th), _numeric_jacobian(arm.forward, th), atol=1e-8)
+    # in the vertical plane through the shoulder (y = y_s) the arm is the planar one
+    planar = PlanarArm((1.05, 0.70))
+    th3 = arm.ik([0.80, 0.15, 0.5])
+    np.testing.assert_allclose(th3[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(th3[1:], planar.ik((0.80, 0.5)), atol=1e-12)
+    with pytest.raises(ValueError, match="reach"):
+        arm.ik((0.2, 0.0, 0.45))
+
+
+def test_3d_muscles_produce_the_intended_hand_force():
+    """Static check: eight muscles in four pairs on three joints; the excitations chosen for
+    a hand force F produce exactly F through the arm's own Jacobian (J^-T R T (e_f - e_e)),
+    and the pair drives are the minimum-norm least-squares solution (numpy lstsq)."""
+    arm = SpatialArm((1.05, 0.15, 0.70))
+    mus = muscle_set_3d()
+    assert mus.n_muscles == len(MUSCLES_3D) == 8
+    rng = np.random.default_rng(3)
+    for hand in ([0.75, 0.0, 0.45], [0.95, 0.0, 0.45], [0.75, 0.0, 0.65]):
+        th = arm.ik(hand)
+        for _ in range(5):
+            F = rng.uniform([-5, -5, 0], [5, 5, 25])
+            tau = arm.force_to_torque(th, F)
+            e = mus.excitation(tau)
+            assert np.all((e > 0) & (e < 1))
+            # co-contraction: each pair's product is c^2, c = c0 + gain |drive| / T
+            p = mus.pair_drive(tau) / np.array(mus.tau_max)
+            c = mus.cocontraction0 + mus.cocontraction_gain * np.abs(p)
+            np.testing.assert_allclose(e[0::2] * e[1::2], c**2, rtol=1e-12)
+            np.testing.assert_allclose(arm.torque_to_force(th, mus.torque(e)), F, atol=1e-9)
+            # against the least-squares solution of R diag(T) n = tau
+            A = mus.moments()
+            n_ls = np.linalg.lstsq(A, tau, rcond=None)[0]
+            np.testing.assert_allclose(mus.pair_drive(tau), n_ls * np.array(mus.tau_max), atol=1e-9)
+            # the abductor pair really shares the load (redundancy used, not ignored)
+            assert abs(e[6] - e[7]) > 1e-6
+
+
+def test_3d_drift_and_emg_have_eight_channels_and_1d_draws_are_unchanged():
+    d8 = Drift.draw(np.random.default_rng(5), n_channels=8)
+    assert len(d8.gain_delta) == 8 and len(d8.mix_angle) == 4
+    X = d8.mixing(0.5, 0.1)
+    assert X.shape == (8, 8)
+    assert np.count_nonzero(X) == 16  # pairs only
+    assert Drift.draw(np.random.default_rng(5)) == Drift.draw(
+        np.random.default_rng(5), n_channels=4
+    )
+    emg = EMGModel(100, seed=1, n_channels=8)
+    raw = emg.batch(np.full((100, 8), 0.2), d8.gains(0.5), X)
+    assert raw.shape == (100, 8) and np.all(np.isfinite(raw))
+    with pytest.raises(ValueError, match="n_channels"):
+        Drift.draw(np.random.default_rng(0), n_channels=7)
