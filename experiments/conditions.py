@@ -549,8 +549,16 @@ def _run_jobs(jobs: list[dict], state: dict, n_jobs: int, tag: str, t_start: flo
         n_jobs, mp_context=ctx, initializer=_init_pool_worker, initargs=(blob,)
     )
     futures = []
+    # The workers start with the first submit. A spawned child that receives SIGINT before its
+    # initializer ran (still unpickling its start-up data) dies with a traceback of its own; a
+    # signal ignored at exec stays ignored in the new interpreter, so the workers are started
+    # with SIGINT ignored and the parent's handler is restored at once.
+    parent_handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         futures = [ex.submit(_run_job, j) for j in jobs]
+    finally:
+        signal.signal(signal.SIGINT, parent_handler)
+    try:
         for f in futures:
             out.append(f.result())
             report(out[-1], len(out))
