@@ -176,16 +176,18 @@ def test_bad_input(skill_and_demos):
 def test_speed_limit_and_no_spurious_end(skill_and_demos):
     sk, _, qs, _ = skill_and_demos
     assert sk.dq_max_.shape == (3,) and np.all(sk.dq_max_ > 0)
-    pol = make_policy("3", sk)
-    pol.speed_limit = None
+    pol = make_policy("3", sk)  # no speed limit: the default
     slow = ImpedancePolicy(sk, HSMMStiffness(sk), speed_limit=0.01)
+    fastest = np.zeros(3)
     for i, q in enumerate(qs[0]):
-        pol(q, np.zeros(3), i * sk.dt_)
+        _, dq_free, _ = pol(q, np.zeros(3), i * sk.dt_)
+        fastest = np.maximum(fastest, np.abs(dq_free))
         _, dq_cmd, _ = slow(q, np.zeros(3), i * sk.dt_)
         assert np.all(np.abs(dq_cmd) <= 0.01 * sk.dq_max_ + 1e-15)
-    assert slow.n_clipped_ > 0
+    assert slow.n_clipped_ > 0 and pol.n_clipped_ == 0
+    assert np.all(fastest > 0.01 * sk.dq_max_)  # the limit cut real velocities
     # Driven along a whole demonstration, the skill does not end before the demo does.
-    assert pol.ended_at_ is None or pol.ended_at_ > 0.9 * (len(qs[0]) - 1) * sk.dt_
+    assert pol.ended_at_ is None
     assert 0 <= sk.final_state_ < sk.n_states_motion
 
 
