@@ -1,6 +1,6 @@
 """Speed of the cooperative-holding simulation with the person model and the learner in the loop.
 
-    python -m benchmarks.cooperative [--segments 10] [--repeats 3]
+    python -m benchmarks.cooperative [--task 1d|3d] [--segments 10] [--repeats 3]
 
 Runs sessions of condition 4 (sEMG synthesis, envelope, 30-tap estimator, GPOMDP learner,
 admittance, DLS IK, 1 kHz joint impedance, MuJoCo) and of condition 2 (no learner) in this
@@ -22,10 +22,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.cooperative")
     ap.add_argument("--segments", type=int, default=10, help="2-s segments per session")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--task", choices=("1d", "3d"), default="1d")
     args = ap.parse_args(argv)
-    cfg = SessionConfig(n_segments=args.segments)
+    cfg = SessionConfig.for_task(args.task, n_segments=args.segments)
     workspace(cfg)  # build the scene outside the timing
-    print(f"load average before: {os.getloadavg()}, cores: {os.cpu_count()}")
+    print(f"task {args.task}; load average before: {os.getloadavg()}, cores: {os.cpu_count()}")
     for cond in ("drift+gpomdp", "fixed"):
         best_wall = best_cpu = 0.0
         for rep in range(args.repeats):

@@ -129,6 +129,9 @@ class SessionConfig:
             base = {
                 "segment_s": 2.5,
                 "move_s": 2.0,
+                # chosen on seed 0 from {3e-3 (the 1-D value), 3.8e-5, 1e-5}: the 4-D density
+                # of eq. 21 peaks 80x higher than the 1-D task's 2-D one (docs)
+                "alpha_p": 1e-5,
                 "task": CooperativeTask(ee_start=EE_START_3D),
                 "muscles": muscle_set_3d(),
             }
@@ -719,6 +722,7 @@ def run_session(
         out = summarise(log, cols, targets, cfg)
     else:
         out = {name: float("nan") for name in SUMMARY_KEYS}
+        out.update({f"force_rmse_{a}_n": float("nan") for a in axis_names(cfg)})
         out["segments"] = []
     out.update(
         diverged=diverged_at is not None,
