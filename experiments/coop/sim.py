@@ -739,7 +739,9 @@ def run_session(
         learner_w=None if learner is None else learner.W.tolist(),
     )
     if keep_log:
-        out["log"] = {c: log[:, i].tolist() for i, c in enumerate(cols)}
+        # a diverged session keeps only the ticks it ran
+        n_run = n_ticks if diverged_at is None else int(round(diverged_at * FS))
+        out["log"] = {c: log[:n_run, i].tolist() for i, c in enumerate(cols)}
     return out
 
 
