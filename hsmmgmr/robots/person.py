@@ -173,7 +173,10 @@ class SpatialArm:
         dx, dy = x - self.shoulder[0], y - self.shoulder[1]
         u = float(np.hypot(dx, dy))
         if u < 1e-6:
-            raise ValueError("hand is above/below the shoulder: the arm's azimuth is undefined")
+            raise ValueError(
+                "hand is out of the arm's reach: directly above or below the shoulder, where "
+                "the model's azimuth is undefined"
+            )
         psi = float(np.arctan2(-dy, -dx))
         # the planar chain in the turned plane: forward distance u, height z - z_s
         t = self._planar().ik((-u, z - self.shoulder[2]))
