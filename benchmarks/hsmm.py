@@ -139,6 +139,44 @@ def em_timings(demos, K: int, d_max: int, backends, n_rep: int) -> dict:
     return out
 
 
+def kernel_timings(demos, K: int, d_max: int, n_rep: int) -> dict | None:
+    """Best wall time (s) of the compiled kernel's two custom calls alone (forward; backward
+    with all expected statistics) on the padded workload, at the parameters of
+    :func:`em_timings`' start; None when the extension is not available."""
+    import jax
+    import jax.numpy as jnp
+
+    from hsmmgmr.models import HSMM, HSMMParams, _ffi
+    from hsmmgmr.models import _hsmm_ops as ops
+    from hsmmgmr.models._jax import x64
+
+    if not _ffi.available():
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        start = HSMM(n_states=K, max_duration=d_max, seed=0).fit(demos, n_iter=1).params_
+    Z, L = _pad(demos, d_max)
+    out = {}
+    with x64():
+        p = HSMMParams(*(jnp.asarray(a) for a in start))
+        tab = ops.make_tables(p, d_max)
+        Lj = jnp.asarray(L)
+        valid = jnp.arange(Z.shape[1])[None, :] < Lj[:, None]
+        lb = ops.gaussian_logpdf(jnp.asarray(Z), p.means, p.covs) * valid[..., None]
+        fwd = jax.jit(lambda lb: _ffi.forward(lb, tab.init, tab.trans, tab.hazard, tab.cont))
+        bwd = jax.jit(lambda lb, a, e: _ffi.backward(lb, Lj, a, e, tab.init, tab.trans, tab.pmf))
+        a, e, _ = jax.block_until_ready(fwd(lb))
+        jax.block_until_ready(bwd(lb, a, e))
+        for name, fn, args in (("forward", fwd, (lb,)), ("backward", bwd, (lb, a, e))):
+            ts = []
+            for _ in range(n_rep):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(*args))
+                ts.append(time.perf_counter() - t0)
+            out[name] = float(np.min(ts))
+    return out
+
+
 def dynamax_em_time(demos, K: int, n_rep: int) -> float | None:
     """Best wall time of one EM iteration of dynamax's ``GaussianHMM`` (full covariances,
     float64, k-means start) on the same demonstrations, or None without dynamax.
@@ -233,6 +271,10 @@ def main(argv=None) -> int:
         )
         rows.append((f"[{b}] EM iteration (min wall)", em[b]["min"] * 1e3, "ms", ""))
         rows.append((f"[{b}] EM iteration (median wall)", em[b]["median"] * 1e3, "ms", ""))
+    kern = kernel_timings(demos1, K, d_max, n_rep)
+    if kern is not None:
+        for name, v in kern.items():
+            rows.append((f"[ffi] {name} custom call alone, 6 demos (min)", v * 1e3, "ms", ""))
     dyn = dynamax_em_time(demos1, K, n_rep)
     if dyn is not None:
         rows.append(("dynamax GaussianHMM EM iteration (min wall, f64)", dyn * 1e3, "ms", ""))

@@ -17,12 +17,12 @@
 //
 // The recursions are the per-step ones of _hsmm_ops.py (buffer F of shape (Dm, K) forward,
 // H backward): O(K Dm) state per demonstration, O(K (K + Dm)) work per step, no (T, K, Dm)
-// tensor. Per state the buffer is one contiguous row of Dm doubles, and each step is ONE pass
-// over it (the shift, both reductions and the write fused), which the compiler vectorises
-// (`omp simd` reductions, -fopenmp-simd: no OpenMP runtime). The normalisations are those of
-// the JAX kernels, applied lazily: the forward buffer is stored before its per-step scale w_t
-// and the scale is folded into the next step's pass; the backward buffer is renormalised every
-// step by its maximum, folded into the next step's emission factor.
+// tensor. Per state the buffer is a ring (see Ring below): a step multiplies all of a state's
+// entries by one factor, which is kept aside as a lazy scale, and reads the live window once
+// for its dot products with fixed duration tables (`omp simd` reductions, -fopenmp-simd: no
+// OpenMP runtime); it writes one entry. The normalisations are those of the JAX kernels: the
+// forward by c_t every step, the backward by (an upper bound of) the buffer's maximum, folded
+// into the next step's emission factor.
 
 #include <algorithm>
 #include <cmath>
@@ -79,111 +79,266 @@ void StateMajor(const double* src, int64_t rows, int64_t K, double* dst) {
     for (int64_t k = 0; k < K; ++k) dst[k * rows + r] = src[r * K + k];
 }
 
-// The per-state passes below carry their reductions in kLanes independent partial sums: one
+// The dot products below carry their reductions in kLanes independent partial sums: one
 // accumulator would make each pass latency-bound on the floating-point add chain (the
 // compiler may not reassociate without -ffast-math); the lanes vectorise.
 constexpr int kLanes = 8;
 
-// Forward pass over one state's row of n = Dm - 1 entries: x = F(d) cont(d);
-// *ap = sum x, *ah = sum F(d) hazard(d+1) cont(d); Fn1[d] = x * wp.
-inline void ForwardRow(const double* __restrict F, const double* __restrict c,
-                       const double* __restrict hc, double* __restrict Fn1, int64_t n,
-                       double wp, double* ap_out, double* ah_out) {
-  double ap[kLanes] = {0.0}, ah[kLanes] = {0.0};
-  int64_t d = 0;
-  for (; d + kLanes <= n; d += kLanes) {
-#pragma omp simd
-    for (int j = 0; j < kLanes; ++j) {
-      const double x = F[d + j] * c[d + j];
-      ap[j] += x;
-      ah[j] += F[d + j] * hc[d + j];
-      Fn1[d + j] = x * wp;
-    }
-  }
-  for (int j = 0; d < n; ++d, ++j) {
-    const double x = F[d] * c[d];
-    ap[j] += x;
-    ah[j] += F[d] * hc[d];
-    Fn1[d] = x * wp;
-  }
-  double sp = 0.0, sh = 0.0;
-  for (int j = 0; j < kLanes; ++j) {
-    sp += ap[j];
-    sh += ah[j];
-  }
-  *ap_out = sp;
-  *ah_out = sh;
+// Ring buffers (why they are here: docs/performance.md). Each state's duration buffer is a
+// ring of Dm entries indexed by segment start (forward) or end (backward), newest first, kept
+// twice (positions j and j + Dm) so that the window of live entries is one contiguous span
+// whatever the ring offset. A step multiplies every entry of a state by the same factor (the
+// state's scaled emission), so that factor is not applied to the entries: it is accumulated in
+// a per-state scalar W (true entry = stored entry x W, stored = new value / W at insertion)
+// and folded into the ring only when W leaves [kLo, kHi] (then entries that underflow to
+// exactly 0 at the old end leave the window). The age-dependent factors (continuation
+// probabilities, pmf) are fixed tables per state that the step's dot products read. A step is
+// then one read of the live window and of the tables, and one write, instead of a read and a
+// write of the whole (K, Dm) buffer.
+// W <= 1 keeps every stored entry at least as large as the true one: no value that the shift
+// recursion would keep as a normal double underflows in the ring (a component of 1e-290 can
+// still grow to dominate a few steps later, by scaled emissions of 1e12 and more per step).
+constexpr double kLo = 1e-100, kHi = 1.0;
+
+struct Ring {
+  double* buf;  // 2 Dm
+  int64_t pos;  // index of the newest entry, in [0, Dm)
+  int64_t n;    // live entries (ages 0..n-1); older ones are exactly 0 or dropped
+  double W;     // factor not applied to the stored entries yet
+};
+
+inline void RingReset(Ring* r, int64_t Dm) {
+  std::fill(r->buf, r->buf + 2 * Dm, 0.0);
+  r->pos = 0;
+  r->n = 0;
+  r->W = 1.0;
 }
 
-// Backward pass over one state's row of n = Dm - 1 entries: q = bt H(e); *bs = sum p(e) q,
-// N(e) += coef q, Hn1[e] = q, *mq = max q.
-inline void BackwardRow(const double* __restrict H, const double* __restrict p,
-                        double* __restrict N, double* __restrict Hn1, int64_t n, double bt,
-                        double coef, double* bs_out, double* mq_out) {
-  double bs[kLanes] = {0.0}, mq[kLanes] = {0.0};
-  int64_t e = 0;
-  for (; e + kLanes <= n; e += kLanes) {
+// Push a new entry of true value v (the oldest one drops out when the ring is full).
+inline void RingPush(Ring* r, int64_t Dm, int64_t cap, double v) {
+  r->pos = r->pos == 0 ? Dm - 1 : r->pos - 1;
+  const double x = v / r->W;
+  r->buf[r->pos] = x;
+  r->buf[r->pos + Dm] = x;
+  r->n = std::min(r->n + 1, cap);
+}
+
+// Multiply the stored entries of ages [j0, j1) by f (both copies); returns their maximum.
+inline double ScaleSpan(double* buf, int64_t pos, int64_t j0, int64_t j1, int64_t Dm, double f) {
+  double mx = 0.0;
+  for (int64_t j = j0; j < j1; ++j) {
+    const int64_t a = pos + j;
+    const double x = buf[a] * f;
+    buf[a] = x;
+    buf[a < Dm ? a + Dm : a - Dm] = x;
+    mx = std::max(mx, x);
+  }
+  return mx;
+}
+
+inline bool OutOfRange(double W) { return !(W >= kLo && W <= kHi); }
+
+// Multiply the lazy scale *W of the entries of ages [j0, j1) by f. When the product leaves
+// [kLo, kHi] it is folded into the entries instead, the old scale first and f after (the
+// product W f itself may overflow: f, a scaled emission, can be ~1e304); returns true then.
+// The true entries (stored x W) are bounded, so the partial products stay finite.
+inline bool LazyScale(double* buf, int64_t pos, int64_t j0, int64_t j1, int64_t Dm, double* W,
+                      double f, double* mx) {
+  const double nv = *W * f;
+  if (!OutOfRange(nv)) {
+    *W = nv;
+    return false;
+  }
+  if (*W != 1.0) ScaleSpan(buf, pos, j0, j1, Dm, *W);
+  *W = 1.0;
+  if (OutOfRange(f)) {
+    *mx = ScaleSpan(buf, pos, j0, j1, Dm, f);
+  } else {
+    *W = f;
+    *mx = 0.0;
+    for (int64_t j = j0; j < j1; ++j) *mx = std::max(*mx, buf[pos + j]);
+    *mx *= f;
+  }
+  return true;
+}
+
+// Drop exact zeros at the old end of the window.
+inline void RingTrim(Ring* r) {
+  while (r->n > 0 && r->buf[r->pos + r->n - 1] == 0.0) --r->n;
+}
+
+// sum_j x[j] a[j] and sum_j x[j] b[j] over j < n.
+inline void Dot2(const double* __restrict x, const double* __restrict a,
+                 const double* __restrict b, int64_t n, double* sa_out, double* sb_out) {
+  double sa[kLanes] = {0.0}, sb[kLanes] = {0.0};
+  int64_t j = 0;
+  for (; j + kLanes <= n; j += kLanes) {
 #pragma omp simd
-    for (int j = 0; j < kLanes; ++j) {
-      const double q = bt * H[e + j];
-      bs[j] += p[e + j] * q;
-      N[e + j] += coef * q;
-      Hn1[e + j] = q;
-      mq[j] = std::max(mq[j], q);
+    for (int l = 0; l < kLanes; ++l) {
+      sa[l] += x[j + l] * a[j + l];
+      sb[l] += x[j + l] * b[j + l];
     }
   }
-  for (int j = 0; e < n; ++e, ++j) {
-    const double q = bt * H[e];
-    bs[j] += p[e] * q;
-    N[e] += coef * q;
-    Hn1[e] = q;
-    mq[j] = std::max(mq[j], q);
+  for (int l = 0; j < n; ++j, ++l) {
+    sa[l] += x[j] * a[j];
+    sb[l] += x[j] * b[j];
   }
-  double sb = 0.0, sm = 0.0;
-  for (int j = 0; j < kLanes; ++j) {
-    sb += bs[j];
-    sm = std::max(sm, mq[j]);
+  double ra = 0.0, rb = 0.0;
+  for (int l = 0; l < kLanes; ++l) {
+    ra += sa[l];
+    rb += sb[l];
   }
-  *bs_out = sb;
-  *mq_out = sm;
+  *sa_out = ra;
+  *sb_out = rb;
+}
+
+// sum_j x[j] a[j], sum_j x[j] b[j], sum_j x[j] c[j] over j < n.
+inline void Dot3(const double* __restrict x, const double* __restrict a,
+                 const double* __restrict b, const double* __restrict c, int64_t n,
+                 double* out) {
+  double sa[kLanes] = {0.0}, sb[kLanes] = {0.0}, sc[kLanes] = {0.0};
+  int64_t j = 0;
+  for (; j + kLanes <= n; j += kLanes) {
+#pragma omp simd
+    for (int l = 0; l < kLanes; ++l) {
+      sa[l] += x[j + l] * a[j + l];
+      sb[l] += x[j + l] * b[j + l];
+      sc[l] += x[j + l] * c[j + l];
+    }
+  }
+  for (int l = 0; j < n; ++j, ++l) {
+    sa[l] += x[j] * a[j];
+    sb[l] += x[j] * b[j];
+    sc[l] += x[j] * c[j];
+  }
+  double ra = 0.0, rb = 0.0, rc = 0.0;
+  for (int l = 0; l < kLanes; ++l) {
+    ra += sa[l];
+    rb += sb[l];
+    rc += sc[l];
+  }
+  out[0] = ra;
+  out[1] = rb;
+  out[2] = rc;
+}
+
+// Number of leading entries of a table row that can be non-zero (the window cap).
+inline int64_t Support(const double* a, const double* b, int64_t n) {
+  int64_t s = n;
+  while (s > 1 && a[s - 1] == 0.0 && b[s - 1] == 0.0) --s;
+  return s;
 }
 
 // ------------------------------------------------------------------------------------------
 // Forward: F_t(d, i) shift recursion of _hsmm_ops.py, normalised every step.
 // ------------------------------------------------------------------------------------------
-// One demonstration. haz (K, Dm), cnt (K, Dm) with cnt[i*Dm + d] = cont(d+1 -> d+2) for
-// d < Dm-1, hc = haz[d+1] * cnt[d]; Fa/Fb ping-pong buffers (K, Dm).
-void ForwardOne(const double* lb_all, const double* init, const double* trans, const double* haz,
-                const double* cnt, const double* hc, int64_t T, int64_t K, int64_t Dm,
-                double* alpha_out, double* ell_out, double* occ_out, double* Fa, double* Fb,
-                double* work) {
-  double* s = work;            // start weights s_{t-1} (K)
-  double* wprev = s + K;       // scale of the stored buffer not applied yet (K)
-  double* pred = wprev + K;    // predicted occupancy (K)
-  double* hsum = pred + K;     // hazard-weighted shifted buffer (K)
-  double* bt = hsum + K;       // scaled emissions (K)
-  std::fill(Fa, Fa + K * Dm, 0.0);
+// With X_t(d) = F_t(d) before the emission of step t: X_t(1) = s_{t-1},
+// X_t(d) = s_{t-d} Cp(d) prod_{r=t-d+1}^{t-1} w_r, Cp(d) = prod_{k<d} cont(k). The ring holds
+// s_u by segment start u (newest first: age index j = d - 1), the scaled emissions w_r go into
+// the lazy scale, and pred = sum_d X_t(d), hsum = sum_d hazard(d) X_t(d) are two dot products
+// with fixed tables of Cp and hazard Cp. Cp itself can fall below the range of a double (a
+// state forced by the data far beyond its likely durations: the shift recursion keeps such
+// entries O(1) because each step's tiny continuation meets a large scaled emission), so the
+// ages of a state are split into chunks within which Cp falls by at most kLo: chunk c holds
+// its entries as X / (V_c Crel(j)), Crel(j) = Cp(j) / Cp(first age of c), with its own lazy
+// scale V_c, and the one entry that ages across a chunk boundary per step is converted by the
+// boundary ratio rz_c = Cp(first age of c + 1) / Cp(first age of c). Ages stop (the window's
+// cap) only where a continuation probability is exactly 0.
+struct FwdTables {
+  std::vector<double> crel, hcrel;      // (K, Dm)
+  std::vector<double> rza, rzb;         // boundary ratio rz_c = rza_c rzb_c (K, Dm)
+  std::vector<int64_t> cb;              // chunk starts (K, Dm + 1), cb[nch] = cap
+  std::vector<int64_t> nch, cap;        // (K)
+};
+
+void MakeFwdTables(const double* haz, const double* cnt, int64_t K, int64_t Dm, FwdTables* f) {
+  f->crel.assign(K * Dm, 0.0);
+  f->hcrel.assign(K * Dm, 0.0);
+  f->rza.assign(K * Dm, 0.0);
+  f->rzb.assign(K * Dm, 0.0);
+  f->cb.assign(K * (Dm + 1), 0);
+  f->nch.assign(K, 0);
+  f->cap.assign(K, Dm);
   for (int64_t i = 0; i < K; ++i) {
-    s[i] = init[i];
-    wprev[i] = 0.0;
+    double* cr = &f->crel[i * Dm];
+    int64_t* cb = &f->cb[i * (Dm + 1)];
+    int64_t nc = 0;
+    cb[nc++] = 0;
+    double prod = 1.0;
+    int64_t cap = Dm;
+    for (int64_t j = 0; j < Dm; ++j) {
+      if (j > 0) {
+        const double cj = cnt[i * (Dm - 1) + j - 1];
+        if (cj == 0.0) {  // the survival is exactly 0 from here on
+          cap = j;
+          break;
+        }
+        const double next = prod * cj;
+        if (next < kLo) {
+          // new chunk: Crel restarts at 1; the boundary ratio prod * cj is kept as its two
+          // factors (their product may be below the range of a double)
+          f->rza[i * Dm + nc - 1] = prod;
+          f->rzb[i * Dm + nc - 1] = cj;
+          cb[nc++] = j;
+          prod = 1.0;
+        } else {
+          prod = next;
+        }
+      }
+      cr[j] = prod;
+      f->hcrel[i * Dm + j] = haz[i * Dm + j] * prod;
+    }
+    f->nch[i] = nc;
+    f->cap[i] = cap;
+    cb[nc] = cap;
   }
-  double* F = Fa;
-  double* Fn = Fb;
+}
+
+void ForwardOne(const double* lb_all, const double* init, const double* trans,
+                const FwdTables& tb, int64_t T, int64_t K, int64_t Dm, double* alpha_out,
+                double* ell_out, double* occ_out, double* rbuf, Ring* rings, double* V,
+                double* work) {
+  double* s = work;          // start weights s_{t-1} (K)
+  double* pred = s + K;      // predicted occupancy (K)
+  double* hsum = pred + K;   // hazard-weighted buffer (K)
+  double* bt = hsum + K;     // scaled emissions (K)
+  for (int64_t i = 0; i < K; ++i) {
+    rings[i].buf = rbuf + i * 2 * Dm;
+    RingReset(&rings[i], Dm);
+    s[i] = init[i];
+    for (int64_t c = 0; c < Dm; ++c) V[i * Dm + c] = 1.0;
+  }
   for (int64_t t = 0; t < T; ++t) {
     const double* lb = lb_all + t * K;
     for (int64_t i = 0; i < K; ++i) {
-      // shifted(d) = F_{t-1}(d-1) cont(d-1) for d >= 2 (F_{t-1} = wprev * stored row),
-      // shifted(1) = s_{t-1}; pred = sum_d shifted; hsum = sum_d hazard(d) shifted(d)
-      const double* Fi = F + i * Dm;
-      const double* ci = cnt + i * Dm;
-      const double* hci = hc + i * Dm;
-      double* Fni = Fn + i * Dm;
-      const double wp = wprev[i];
-      double ap, ah;
-      ForwardRow(Fi, ci, hci, Fni + 1, Dm - 1, wp, &ap, &ah);
-      Fni[0] = s[i];
-      pred[i] = s[i] + wp * ap;
-      hsum[i] = haz[i * Dm] * s[i] + wp * ah;
+      Ring* r = &rings[i];
+      double* Vi = V + i * Dm;
+      const int64_t* cb = &tb.cb[i * (Dm + 1)];
+      const int64_t nc = tb.nch[i];
+      r->W = Vi[0];
+      RingPush(r, Dm, tb.cap[i], s[i]);
+      double ap = 0.0, ah = 0.0;
+      for (int64_t c = 0; c < nc && cb[c] < r->n; ++c) {
+        const int64_t j0 = cb[c], j1 = std::min(cb[c + 1], r->n);
+        if (c > 0) {  // the entry that just aged into chunk c: from chunk c - 1's form
+          const int64_t a = r->pos + j0;
+          // in an order whose partial products stay between the stored and the converted
+          // value (no premature underflow or overflow)
+          const double ratio = Vi[c - 1] / Vi[c];
+          const double z1 = tb.rzb[i * Dm + c - 1], z2 = tb.rza[i * Dm + c - 1];
+          const double x = ratio >= 1.0 ? r->buf[a] * ratio * z2 * z1
+                                        : r->buf[a] * z1 * z2 * ratio;
+          r->buf[a] = x;
+          r->buf[a < Dm ? a + Dm : a - Dm] = x;
+        }
+        double sp, sh;
+        Dot2(r->buf + r->pos + j0, &tb.crel[i * Dm + j0], &tb.hcrel[i * Dm + j0], j1 - j0, &sp,
+             &sh);
+        ap += Vi[c] * sp;
+        ah += Vi[c] * sh;
+      }
+      pred[i] = ap;
+      hsum[i] = ah;
     }
     // emission offset m_t = max_i (log b + log pred): c_t >= 1 (see _hsmm_ops.py)
     double m = -kInf, lbmax = -kInf;
@@ -201,9 +356,20 @@ void ForwardOne(const double* lb_all, const double* init, const double* trans, c
     double* o = occ_out + t * K;
     for (int64_t i = 0; i < K; ++i) {
       const double w = c > 0.0 ? bt[i] / c : 0.0;
-      wprev[i] = w;
       a[i] = w * hsum[i];
       o[i] = pred[i] * w;
+      Ring* r = &rings[i];
+      double* Vi = V + i * Dm;
+      const int64_t* cb = &tb.cb[i * (Dm + 1)];
+      for (int64_t k = 0; k < tb.nch[i]; ++k) {
+        if (cb[k] >= r->n) {  // empty chunk: its scale is free
+          Vi[k] = 1.0;
+          continue;
+        }
+        double unused;
+        LazyScale(r->buf, r->pos, cb[k], std::min(cb[k + 1], r->n), Dm, &Vi[k], w, &unused);
+      }
+      RingTrim(r);
     }
     ell_out[t] = std::log(c) + m;
     // s_t(i) = sum_j alpha_t(j) A[j, i]
@@ -213,7 +379,6 @@ void ForwardOne(const double* lb_all, const double* init, const double* trans, c
       const double* Aj = trans + j * K;
       for (int64_t i = 0; i < K; ++i) s[i] += aj * Aj[i];
     }
-    std::swap(F, Fn);
   }
 }
 
@@ -227,25 +392,21 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
   const int64_t K = sh.K, Dm = sh.Dm, T = sh.T, M = sh.M;
   if (static_cast<int64_t>(cont.element_count()) != sh.nb * (Dm - 1) * K)
     return ffi::Error::InvalidArgument("hsmm forward: cont must be (..., d_max - 1, K)");
-  std::vector<double> haz(K * Dm), cnt(K * Dm, 0.0), hc(K * Dm, 0.0), cbuf(K * Dm);
-  std::vector<double> Fa(K * Dm), Fb(K * Dm), work(5 * K);
+  std::vector<double> haz(K * Dm), cbuf(K * Dm), rbuf(2 * K * Dm), V(K * Dm), work(4 * K);
+  std::vector<Ring> rings(K);
+  FwdTables tb;
   for (int64_t b = 0; b < sh.nb; ++b) {
     StateMajor(hazard.typed_data() + b * Dm * K, Dm, K, haz.data());
-    if (Dm > 1) {
-      StateMajor(cont.typed_data() + b * (Dm - 1) * K, Dm - 1, K, cbuf.data());
-      for (int64_t i = 0; i < K; ++i)
-        for (int64_t d = 0; d < Dm - 1; ++d) {
-          cnt[i * Dm + d] = cbuf[i * (Dm - 1) + d];
-          hc[i * Dm + d] = haz[i * Dm + d + 1] * cnt[i * Dm + d];
-        }
-    }
+    if (Dm > 1) StateMajor(cont.typed_data() + b * (Dm - 1) * K, Dm - 1, K, cbuf.data());
+    MakeFwdTables(haz.data(), cbuf.data(), K, Dm, &tb);
     const double* in = init.typed_data() + b * K;
     const double* A = trans.typed_data() + b * K * K;
     for (int64_t m = 0; m < M; ++m) {
       const int64_t dm = b * M + m;
-      ForwardOne(logb.typed_data() + dm * T * K, in, A, haz.data(), cnt.data(), hc.data(), T, K,
-                 Dm, alpha->typed_data() + dm * T * K, ell->typed_data() + dm * T,
-                 occ->typed_data() + dm * T * K, Fa.data(), Fb.data(), work.data());
+      ForwardOne(logb.typed_data() + dm * T * K, in, A, tb, T, K, Dm,
+                 alpha->typed_data() + dm * T * K, ell->typed_data() + dm * T,
+                 occ->typed_data() + dm * T * K, rbuf.data(), rings.data(), V.data(),
+                 work.data());
     }
   }
   return ffi::Error::Success();
@@ -254,13 +415,20 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
 // ------------------------------------------------------------------------------------------
 // Backward + expected statistics: H_t(e, i) recursion of _hsmm_ops.py.
 // ------------------------------------------------------------------------------------------
-// One demonstration of length L. p (K, Dm) state-major pmf. Outputs as in the header comment;
-// scratch: Ha/Hb (K, Dm), N (K, Dm), endat (T, K), work.
+// The ring of state i holds H_{t+1}(e) by segment end (newest = e = 0, beta_{t+1}); the step's
+// emission factor b_t (scaled) goes into W, after which the true entries are Q_t(e) =
+// b_t H_{t+1}(e) and beta*_t = sum_e p(e + 1) Q_t(e). The duration moments sum_d d^k N(d) are
+// accumulated directly, as s_hat_t w_t sum_e p(e + 1) (e + 1)^k Q_t(e) (the same dot product
+// with two more fixed tables), so no (K, Dm) count table is written per step. The buffer is
+// renormalised every step by an upper bound of its maximum (each state's bound is multiplied by
+// the same factor as its entries and raised by the new entry; exact again at every fold),
+// folded into the next step's emission factor as in the JAX kernel.
+// p, pd, pd2: (K, Dm) state-major p(e + 1) (e + 1)^k, k = 0, 1, 2.
 void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const double* ell,
-                 const double* init, const double* A, const double* p, int64_t T, int64_t K,
-                 int64_t Dm, double* logL_out, double* gamma, double* u0, double* xi,
-                 double* dur, double* Ha, double* Hb, double* N, double* endat,
-                 double* work) {
+                 const double* init, const double* A, const double* p, const double* pd,
+                 const double* pd2, const int64_t* cap, int64_t T, int64_t K, int64_t Dm,
+                 double* logL_out, double* gamma, double* u0, double* xi, double* dur,
+                 double* rbuf, Ring* rings, double* umax, double* endat, double* work) {
   double* bstar = work;       // (K)
   double* beta = bstar + K;   // (K)
   double* vnext = beta + K;   // v_{t+1} (K)
@@ -270,7 +438,6 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
   std::fill(xi, xi + K * K, 0.0);
   std::fill(u0, u0 + K, 0.0);
   std::fill(dur, dur + 3 * K, 0.0);
-  std::fill(N, N + K * Dm, 0.0);
   if (L < 1) {
     *logL_out = -kInf;  // not reached: the Python side requires lengths >= 1
     return;
@@ -292,15 +459,28 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
   // dacc_t = om_t - sum_{s>=t} ell_s, whose increments and size stay O(1).
   const double endw = std::exp(std::min(-lsa, kClip));
 
-  std::fill(Ha, Ha + K * Dm, 0.0);
-  for (int64_t i = 0; i < K; ++i) Ha[i * Dm] = 1.0;  // H_L = [1, 0, ...]
-  double* H = Ha;
-  double* Hn = Hb;
+  for (int64_t i = 0; i < K; ++i) {
+    rings[i].buf = rbuf + i * 2 * Dm;
+    RingReset(&rings[i], Dm);
+    RingPush(&rings[i], Dm, cap[i], 1.0);  // H_L = [1, 0, ...]
+    umax[i] = 1.0;
+  }
   double dacc = 0.0;  // om_t - sum_{s>=t} ell_s (om: log-scale of the stored buffer)
   double lmx = 0.0;   // log of the norm of the stored buffer not applied yet
   double rmx = 1.0;   // its inverse
+  double mom[3];
   for (int64_t t = L - 1; t >= 0; --t) {
     const double* lb = lb_all + t * K;
+    if ((L - 1 - t) % Dm == Dm - 1) {
+      // the bound of a state stays loose once its largest entry has left the window: made
+      // exact again every Dm steps (K Dm work per Dm steps)
+      for (int64_t i = 0; i < K; ++i) {
+        const Ring* r = &rings[i];
+        double mxr = 0.0;
+        for (int64_t j = 0; j < r->n; ++j) mxr = std::max(mxr, r->buf[r->pos + j]);
+        umax[i] = mxr * r->W;
+      }
+    }
     double mB = -kInf;
     for (int64_t i = 0; i < K; ++i) mB = std::max(mB, lb[i]);
     dacc += (mB + lmx) - ell[t];
@@ -317,31 +497,35 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
         for (int64_t i = 0; i < K; ++i) shat[i] += ap[j] * Aj[i];
       }
     }
-    double mx = 0.0;
     for (int64_t i = 0; i < K; ++i) {
       // Q(e) = b_t H_{t+1}(e) (segment of duration e+1 starting at row t), beta*_t = sum p Q,
-      // N(e) += s_hat_t w_t Q(e), H_t(e+1) = Q(e)
+      // duration moments += s_hat_t w_t sum p(e+1) (e+1)^k Q(e)
       const double bti = std::exp(lb[i] - mB) * rmx;
+      Ring* r = &rings[i];
+      umax[i] *= bti;
+      double mxr;
+      if (LazyScale(r->buf, r->pos, 0, r->n, Dm, &r->W, bti, &mxr)) {
+        umax[i] = mxr;  // exact again
+        RingTrim(r);
+      }
+      Dot3(r->buf + r->pos, p + i * Dm, pd + i * Dm, pd2 + i * Dm, r->n, mom);
       const double coef = shat[i] * w;
-      const double* Hi = H + i * Dm;
-      const double* pi_ = p + i * Dm;
-      double* Ni = N + i * Dm;
-      double* Hni = Hn + i * Dm;
-      double bs, mq;
-      BackwardRow(Hi, pi_, Ni, Hni + 1, Dm - 1, bti, coef, &bs, &mq);
-      const double ql = bti * Hi[Dm - 1];
-      bs += pi_[Dm - 1] * ql;
-      Ni[Dm - 1] += coef * ql;
-      bstar[i] = bs;
-      mx = std::max(mx, mq);
+      bstar[i] = r->W * mom[0];
+      dur[i] += coef * bstar[i];
+      dur[K + i] += coef * (r->W * mom[1]);
+      dur[2 * K + i] += coef * (r->W * mom[2]);
     }
+    double mx = 0.0;
     for (int64_t j = 0; j < K; ++j) {
       double b = 0.0;
       const double* Aj = A + j * K;
       for (int64_t i = 0; i < K; ++i) b += Aj[i] * bstar[i];
       beta[j] = b;
-      Hn[j * Dm] = b;
-      mx = std::max(mx, b);
+      // H_t(0) = beta_t, H_t(e + 1) = Q_t(e): the push ages the ring
+      Ring* r = &rings[j];
+      RingPush(r, Dm, cap[j], b);
+      umax[j] = std::max(umax[j], b);
+      mx = std::max(mx, umax[j]);
     }
     // segment starts s_hat u and ends alpha v_{t+1} (gamma by their cumulative sums below);
     // xi_raw[j, i] += alpha_{t}(j) u_{t+1}(i)
@@ -359,7 +543,6 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
     }
     lmx = mx > 0.0 ? std::log(mx) : 0.0;
     rmx = mx > 0.0 ? 1.0 / mx : 1.0;
-    std::swap(H, Hn);
   }
   for (int64_t i = 0; i < K; ++i) u0[i] = unext[i];
   // gamma_t = cumsum(starts)_t - cumsum(ends)_t + ends_t, clipped to [0, 1]
@@ -371,20 +554,6 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
       const double g = cs[i] - ce[i] + endat[t * K + i];
       gamma[t * K + i] = std::min(std::max(g, 0.0), 1.0);
     }
-  // duration moments sum_d d^k N_i(d), N_i(d) = p_i(d) sum_t s_hat_t w_t Q_t(d - 1)
-  for (int64_t i = 0; i < K; ++i) {
-    double m0 = 0.0, m1 = 0.0, m2 = 0.0;
-    for (int64_t e = 0; e < Dm; ++e) {
-      const double n = p[i * Dm + e] * N[i * Dm + e];
-      const double d = static_cast<double>(e + 1);
-      m0 += n;
-      m1 += d * n;
-      m2 += d * d * n;
-    }
-    dur[i] = m0;
-    dur[K + i] = m1;
-    dur[2 * K + i] = m2;
-  }
 }
 
 ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> lengths,
@@ -401,20 +570,30 @@ ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> length
       alpha.element_count() != logb.element_count() ||
       static_cast<int64_t>(ell.element_count()) != sh.nb * M * T)
     return ffi::Error::InvalidArgument("hsmm backward: lengths/alpha/ell do not match logb");
-  std::vector<double> p(K * Dm), Ha(K * Dm), Hb(K * Dm), N(K * Dm), endat(T * K),
-      work(5 * K);
+  std::vector<double> p(K * Dm), pd(K * Dm), pd2(K * Dm), rbuf(2 * K * Dm), umax(K),
+      endat(T * K), work(5 * K);
+  std::vector<int64_t> cap(K);
+  std::vector<Ring> rings(K);
   for (int64_t b = 0; b < sh.nb; ++b) {
     StateMajor(pmf.typed_data() + b * Dm * K, Dm, K, p.data());
+    for (int64_t i = 0; i < K; ++i) {
+      for (int64_t e = 0; e < Dm; ++e) {
+        const double d = static_cast<double>(e + 1);
+        pd[i * Dm + e] = d * p[i * Dm + e];
+        pd2[i * Dm + e] = d * d * p[i * Dm + e];
+      }
+      cap[i] = Support(p.data() + i * Dm, p.data() + i * Dm, Dm);
+    }
     const double* in = init.typed_data() + b * K;
     const double* A = trans.typed_data() + b * K * K;
     for (int64_t m = 0; m < M; ++m) {
       const int64_t dm = b * M + m;
       BackwardOne(logb.typed_data() + dm * T * K, lengths.typed_data()[dm],
-                  alpha.typed_data() + dm * T * K, ell.typed_data() + dm * T, in, A, p.data(), T,
-                  K, Dm, logL->typed_data() + dm, gamma->typed_data() + dm * T * K,
-                  u0->typed_data() + dm * K, xi->typed_data() + dm * K * K,
-                  dur->typed_data() + dm * 3 * K, Ha.data(), Hb.data(), N.data(),
-                  endat.data(), work.data());
+                  alpha.typed_data() + dm * T * K, ell.typed_data() + dm * T, in, A, p.data(),
+                  pd.data(), pd2.data(), cap.data(), T, K, Dm, logL->typed_data() + dm,
+                  gamma->typed_data() + dm * T * K, u0->typed_data() + dm * K,
+                  xi->typed_data() + dm * K * K, dur->typed_data() + dm * 3 * K, rbuf.data(),
+                  rings.data(), umax.data(), endat.data(), work.data());
     }
   }
   return ffi::Error::Success();

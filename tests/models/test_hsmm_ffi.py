@@ -137,6 +137,48 @@ def test_forward_equals_per_step_reference(ffi_built):
         assert_rel(np.asarray(g)[0], r, name)
 
 
+def test_segments_far_beyond_their_likely_durations(ffi_built):
+    """Data that keep the chain in one state for ~3x its mean duration with a narrow duration
+    pmf: the survival S(d) of that state falls below the range of a double long before the
+    segment ends (and the other states' emissions are tens of thousands of nats worse, so the
+    scaled emissions underflow to 0). The compiled forward splits such duration tables into
+    chunks and folds underflowing scales into its ring buffers; its outputs (likelihoods,
+    filtered states, end-state probabilities) must still equal the JAX kernels and the per-step
+    reference. The posteriors of this case are not compared: both backends lose them alike
+    (rows of gamma that sum to 0 around the forced segment end)."""
+    K, D, d_max, T = 3, 2, 140, 192
+    pi = np.array([1.0, 0.0, 0.0])
+    A = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0.5, 0.5, 0.0]])
+    means = np.array([[0.0, 0.0], [40.0, 0.0], [0.0, 40.0]])
+    covs = np.stack([0.2 * np.eye(D)] * K)
+    par = (pi, A, np.array([30.0, 20.0, 20.0]), np.array([4.0, 3.0, 3.0]), means, covs)
+    rng = np.random.default_rng(7)
+    Z = np.zeros((2, T, D))
+    Z[0, :110] = means[0] + 0.3 * rng.normal(size=(110, D))  # ~3.7 x the mean duration
+    Z[0, 110:] = means[1] + 0.3 * rng.normal(size=(T - 110, D))
+    Z[1] = means[0] + 0.3 * rng.normal(size=(T, D))  # never leaves state 0's region
+    L = np.array([T, 170], dtype=np.int32)
+    with x64():
+        tab = ops.make_tables(_jparams(par), d_max)
+        assert float(jnp.min(tab.pmf[:, 0])) == 0.0  # the survival does underflow
+    with x64():
+        p, Zj, Lj = _jparams(par), jnp.asarray(Z), jnp.asarray(L)
+        ll = [ops.loglik(p, Zj, Lj, d_max=d_max, backend=b) for b in ("jax", "ffi")]
+        est = ops.estep(p, Zj, Lj, d_max=d_max, backend="ffi")
+    assert np.all(np.isfinite(np.asarray(ll[0])))
+    assert_rel(ll[1], ll[0], "long segments: loglik")
+    assert_rel(est[0], ll[0], "long segments: estep logL")
+    _compare_forward(par, Z[0], T, d_max, "long segments")
+    _compare_forward(par, Z[1], 170, d_max, "long segments, one state")
+    with x64():
+        p = _jparams(par)
+        lb = ops.gaussian_logpdf(jnp.asarray(Z[0]), p.means, p.covs)
+        ref = forward_scan(tab, lb)
+        got = _ffi.forward(lb[None], tab.init, tab.trans, tab.hazard, tab.cont)
+    for name, g, r in zip(("alpha", "ell", "occ"), got, ref, strict=True):
+        assert_rel(np.asarray(g)[0], r, f"long segments: {name}")
+
+
 CONFIGS = [(1, 1, 3), (2, 1, 2), (2, 2, 4), (3, 2, 3), (3, 1, 5)]  # as test_hsmm.py
 
 
