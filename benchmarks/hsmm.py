@@ -35,7 +35,11 @@ import numpy as np
 
 # The last ratio measured with dynamax installed (printed when dynamax is not importable):
 # python -m benchmarks.hsmm, both in one run; see docs/performance.md.
-LAST_DYNAMAX = {"date": "2026-12-16, loaded 2-core VM", "hsmm_em_ms": 31.2, "dynamax_em_ms": 21.5}
+LAST_DYNAMAX = {
+    "date": "2026-12-16 15:25, load 5, ring-buffer kernel",
+    "hsmm_em_ms": 21.9,
+    "dynamax_em_ms": 26.8,
+}
 
 
 def workload(seed: int = 0, n_demos: int = 6, T: int = 1000, n_joints: int = 7, kind: str = "dq"):
