@@ -293,6 +293,10 @@ def test_interrupt_in_process_keeps_the_finished_rollouts(monkeypatch):
     assert [r["condition"] for r in info.value.done] == ["1", "2a"]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_ctrl_c_writes_partial_results_and_exits_130(tmp_path):
     out = tmp_path / "study"
@@ -315,6 +319,10 @@ def test_ctrl_c_writes_partial_results_and_exits_130(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        # A shell without job control starts background jobs with SIGINT ignored, and Python
+        # keeps an inherited SIG_IGN (a CI runner may start pytest that way): give the study
+        # the disposition of a terminal's foreground job.
+        preexec_fn=_default_sigint,
     )
     printed = []
     try:
