@@ -36,7 +36,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output folder (results/cooperative[_3d])")
     ap.add_argument("--seed", type=int, default=None, help="study seed (default 1)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (10)")
-    ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
+    ap.add_argument(
+        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+    )
     ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 12) segments")
     ap.add_argument(
         "--variant",

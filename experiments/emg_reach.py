@@ -167,7 +167,7 @@ class ReachConfig:
     orientation_gain: float = 2.0
     decoders: tuple[str, ...] = ("nn", "linear")
     sessions: tuple[str, ...] = ("nominal", "drift")
-    jobs: int = 0
+    jobs: int = 1  # worker processes; 0: one per CPU core
     quick: bool = False
     figures: bool = True
     user: UserParams = field(default_factory=UserParams)
@@ -816,7 +816,7 @@ def _log(msg: str) -> None:
 def _n_jobs(cfg: ReachConfig) -> int:
     if cfg.jobs and cfg.jobs > 0:
         return int(cfg.jobs)
-    return max(1, min(4, os.cpu_count() or 1))
+    return max(1, os.cpu_count() or 1)
 
 
 def train(cfg: ReachConfig) -> dict:
@@ -1229,7 +1229,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/emg_reach", help="output folder")
     ap.add_argument("--seed", type=int, default=3, help="random seed (default 3)")
     ap.add_argument("--trials", type=int, default=None, help="targets per condition (30)")
-    ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: CPU cores)")
+    ap.add_argument(
+        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+    )
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 targets, 30 s each)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = ap.parse_args(argv)

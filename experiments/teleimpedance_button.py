@@ -554,7 +554,7 @@ def trial_metrics(log, k_z: np.ndarray, plan: OperatorPlan, uses_emg: bool) -> d
 class Config:
     trials: int = 24
     seed: int = 0
-    jobs: int = 0
+    jobs: int = 1  # worker processes; 0: one per CPU core
     quick: bool = False
     figures: bool = True
     out: Path = Path("results/teleimpedance")
@@ -633,7 +633,7 @@ def run_job(job: dict) -> dict:
 
 
 def _n_jobs(jobs: int) -> int:
-    return int(jobs) if jobs and jobs > 0 else max(1, min(2, os.cpu_count() or 1))
+    return int(jobs) if jobs and jobs > 0 else max(1, os.cpu_count() or 1)
 
 
 def build_jobs(cfg: Config) -> list[dict]:
@@ -980,7 +980,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/teleimpedance", help="output folder")
     ap.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (default 24)")
-    ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: <= 2 cores)")
+    ap.add_argument(
+        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+    )
     ap.add_argument("--quick", action="store_true", help="4 trials (one per scenario)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = ap.parse_args(argv)

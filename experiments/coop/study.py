@@ -52,7 +52,7 @@ class StudyConfig:
     trials: int = 10
     n_segments: int | None = None
     task: str = "1d"
-    jobs: int = 0
+    jobs: int = 1  # worker processes; 0: one per CPU core
     variant: str = "delay"
     figures: bool = True
     conditions: tuple[str, ...] = CONDITIONS
@@ -91,7 +91,7 @@ def _job(args: tuple) -> dict:
 def _n_jobs(cfg: StudyConfig) -> int:
     if cfg.jobs and cfg.jobs > 0:
         return int(cfg.jobs)
-    return max(1, min(4, os.cpu_count() or 1))
+    return max(1, os.cpu_count() or 1)
 
 
 def run_jobs(cfg: StudyConfig, log=print) -> list[dict]:
