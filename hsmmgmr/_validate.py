@@ -30,16 +30,15 @@ def _suffix(hint: str) -> str:
     return f"; {hint}" if hint else ""
 
 
-def positive(value: float, name: str, unit: str = "") -> float:
-    """``value`` as a float, finite and > 0."""
+def positive(value: float, name: str, unit: str = "", hint: str = "") -> float:
+    """``value`` as a float, finite and > 0 (``hint``: advice appended to the message)."""
+    msg = f"{name} must be a finite number > 0{unit and ' ' + unit}, got {value!r}{_suffix(hint)}"
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a finite number > 0{unit and ' ' + unit}, got {value!r}"
-        ) from None
+        raise ValueError(msg) from None
     if not np.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0{unit and ' ' + unit}, got {value!r}")
+        raise ValueError(msg)
     return v
 
 

@@ -35,6 +35,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hsmmgmr._validate import positive
+
 __all__ = [
     "GPOMDP",
     "baseline_update",
@@ -104,16 +106,6 @@ def parameter_step(W: FloatArray, D: FloatArray, r: float, b: float, alpha: floa
     return W + alpha * (r - b) * D
 
 
-def _check_positive(v: float, name: str, hint: str) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        f = float("nan")
-    if not np.isfinite(f) or f <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}; {hint}")
-    return f
-
-
 class GPOMDP:
     """On-line GARB / GPOMDP learner of a linear-Gaussian policy (thin class on the functions).
 
@@ -157,14 +149,14 @@ class GPOMDP:
             if isinstance(v, bool) or int(v) != v or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         self.n_state, self.n_actions = int(n_state), int(n_actions)
-        self.alpha_p = _check_positive(
-            alpha_p, "alpha_p", "the policy-gradient step must be positive (seed: 1e-6)"
+        self.alpha_p = positive(
+            alpha_p, "alpha_p", hint="the policy-gradient step must be positive (seed: 1e-6)"
         )
         b = float(beta)
         if not np.isfinite(b) or not 0.0 <= b < 1.0:
             raise ValueError(f"beta must be in [0, 1) (seed: 0.99), got {beta!r}")
         self.beta = b
-        self.sigma_scale = _check_positive(sigma_scale, "sigma_scale", "it is sigma's maximum")
+        self.sigma_scale = positive(sigma_scale, "sigma_scale", hint="it is sigma's maximum")
         shape = (self.n_actions, self.n_state + 1)
         if W0 is not None:
             W = np.array(W0, dtype=np.float64)
@@ -173,7 +165,7 @@ class GPOMDP:
         else:
             W = np.zeros(shape)
             if sigma0 is not None:
-                s0 = _check_positive(sigma0, "sigma0", "it is the initial exploration spread")
+                s0 = positive(sigma0, "sigma0", hint="it is the initial exploration spread")
                 if s0 >= self.sigma_scale:
                     raise ValueError(f"sigma0 must be < sigma_scale = {self.sigma_scale}")
                 p = s0 / self.sigma_scale

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from hsmmgmr._validate import positive
 from hsmmgmr.robots.panda import Panda
 from hsmmgmr.robots.person import (
     GRAVITY,
@@ -68,16 +69,6 @@ _R_DOWN = np.diag([1.0, -1.0, -1.0])
 _EQ_SOLREF = (0.004, 1.0)
 
 
-def _positive(v: float, name: str, unit: str) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        f = float("nan")
-    if not np.isfinite(f) or f <= 0:
-        raise ValueError(f"{name} must be a finite number > 0 {unit}, got {v!r}")
-    return f
-
-
 @dataclass(frozen=True)
 class CooperativeTask:
     """Geometry and physical parameters of the cooperative-holding task.
@@ -107,9 +98,9 @@ class CooperativeTask:
     shoulder: tuple[float, float] = (1.05, 0.80)
 
     def __post_init__(self) -> None:
-        _positive(self.load_mass, "load_mass", "kg")
-        _positive(self.load_length, "load_length", "m")
-        _positive(self.hand_mass, "hand_mass", "kg")
+        positive(self.load_mass, "load_mass", "kg")
+        positive(self.load_length, "load_length", "m")
+        positive(self.hand_mass, "hand_mass", "kg")
         lo, hi = self.z_span
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"z_span must be (low, high) with low < high, m, got {self.z_span}")
