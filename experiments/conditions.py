@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.spatial
 
 from experiments.common import (
     dtw_rmse,
@@ -222,11 +223,10 @@ def demo_references(demos, ks, panda, windows=None) -> DemoRefs:
 def _max_excursion(pos: np.ndarray, demo_pos: list) -> float:
     """max_t min_{m, s} |pos_t - demo_pos_m,s| [m]."""
     ref = np.vstack(demo_pos)
-    best = np.full(len(pos), np.inf)
-    for i in range(0, len(ref), 512):  # chunks keep the distance matrix small
-        d = np.linalg.norm(pos[:, None, :] - ref[None, i : i + 512, :], axis=2)
-        best = np.minimum(best, d.min(axis=1))
-    return float(best.max())
+    # nearest demonstrated point by a k-d tree, its distance recomputed as np.linalg.norm does
+    _, idx = scipy.spatial.cKDTree(ref).query(pos)
+    d = pos - ref[idx]
+    return float(np.sqrt(np.add.reduce(d * d, axis=1)).max())
 
 
 def stiff_threshold(refs: DemoRefs, joint: int) -> float:

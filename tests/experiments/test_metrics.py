@@ -157,6 +157,23 @@ def test_dtw_path_is_optimal_against_naive_dp(seed):
     assert cost == pytest.approx(_naive_dtw_cost(a, b), rel=1e-12)
 
 
+def test_dtw_paths_batch_equals_one_pair_at_a_time():
+    """The batched pass pads the shorter sequences; every path is that of its own pair, also
+    with ties (values on a coarse grid) and with a one-sample sequence."""
+    from experiments.common import dtw_path, dtw_paths
+
+    rng = np.random.default_rng(7)
+    a = np.round(rng.normal(size=(40, 3)).cumsum(0), 0)
+    bs = [np.round(rng.normal(size=(m, 3)).cumsum(0), 0) for m in (1, 17, 40, 55)]
+    for b, (ia, ib) in zip(bs, dtw_paths(a, bs), strict=True):
+        ja, jb = dtw_path(a, b)
+        assert np.array_equal(ia, ja) and np.array_equal(ib, jb)
+        cost = float(np.sum(np.linalg.norm(a[ia] - b[ib], axis=1)))
+        assert cost == pytest.approx(_naive_dtw_cost(a, b), rel=1e-12)
+    with pytest.raises(ValueError, match=r"b\[1\]"):
+        dtw_paths(a, [bs[0], bs[1][:, :2]])
+
+
 def test_dtw_rmse_removes_pure_timing_differences():
     from experiments.common import dtw_rmse
 
