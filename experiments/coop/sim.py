@@ -59,6 +59,9 @@ R_DOWN = np.diag([1.0, -1.0, -1.0])
 FS = 200.0
 SUB = 5  # physics steps per 200 Hz tick
 TASKS = ("1d", "3d")
+BASELINES = ("phase", "move", "running")
+#: moves in the task's target cycle (1-D mid-high-mid-low, 3-D A-x-A-z: target_points)
+N_MOVES = 4
 #: 3-D task geometry (docs/cooperative_holding.md): end-effector start, person's shoulder
 EE_START_3D = (0.45, 0.0, 0.45)
 SHOULDER_3D = (1.05, 0.15, 0.70)
@@ -100,10 +103,17 @@ class SessionConfig:
     alpha_p: float = 3e-3
     #: 200 Hz ticks per learner decision: the action is held, the reward is averaged over it
     policy_ticks: int = 20
-    #: "phase": one baseline per decision index within a segment; "running": appendix B
+    #: "phase": one baseline per decision index within a segment; "move": one per decision
+    #: index and move of the task's 4-move cycle; "running": appendix B's single mean
     baseline: str = "phase"
     beta: float = 0.99
     sigma_scale: float = 1.0
+    #: initial spread of the policy, N (None: sigma_scale / 2, the seed's w_i9 = 0)
+    sigma0: float | None = None
+    #: initial mean weights w_ij, shape (n_axes, n_channels) (None: zero, as the study)
+    policy_w0: tuple | None = None
+    #: False: the policy acts but never updates (a frozen linear correction; diagnostics)
+    learn: bool = True
     reward_sigma: tuple[float, float] = (0.2, 0.002)
     gamma_a: float = 0.1
     gamma_emg: float = 0.1
@@ -171,16 +181,48 @@ class SessionConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.move_s > self.segment_s:
             raise ValueError("move_s must not exceed segment_s")
-        if self.baseline not in ("phase", "running"):
-            raise ValueError(f"baseline must be 'phase' or 'running', got {self.baseline!r}")
+        if self.baseline not in BASELINES:
+            raise ValueError(f"baseline must be one of {BASELINES}, got {self.baseline!r}")
         if int(self.n_segments) < 3:
             raise ValueError(f"n_segments must be >= 3, got {self.n_segments}")
+        if self.policy_w0 is not None:
+            w0 = np.asarray(self.policy_w0, dtype=np.float64)
+            want_w = (len(self.axes), self.n_channels)
+            if w0.shape != want_w or not np.all(np.isfinite(w0)):
+                raise ValueError(
+                    f"policy_w0 must be finite with shape {want_w} (axes x sEMG channels), "
+                    f"got shape {w0.shape}"
+                )
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["task"] = asdict(self.task)
         d["muscles"] = asdict(self.muscles)
         return d
+
+
+def n_baselines(cfg: SessionConfig) -> int:
+    """Number of the learner's baselines (:attr:`SessionConfig.baseline`)."""
+    n_phases = max(1, int(round(cfg.segment_s * FS)) // cfg.policy_ticks)
+    return {"phase": n_phases, "move": N_MOVES * n_phases, "running": 1}[cfg.baseline]
+
+
+def baseline_index(cfg: SessionConfig, k: int) -> int:
+    """The baseline of the reward whose last tick is ``k`` (200 Hz): its decision index within
+    the segment ("phase"), and the segment's move in the 4-move cycle ("move"), or 0.
+
+    Any action-independent baseline keeps GPOMDP unbiased; the reward of eq. 21 repeats with
+    the decision phase and, since up/down or out/back moves differ, with the move
+    (benchmarks/coop_diagnostics.py measures how much of its spread each removes)."""
+    if cfg.baseline == "running":
+        return 0
+    seg_ticks = int(round(cfg.segment_s * FS))
+    n_phases = max(1, seg_ticks // cfg.policy_ticks)
+    phase = min((k % seg_ticks) // cfg.policy_ticks, n_phases - 1)
+    if cfg.baseline == "phase":
+        return phase
+    seg = min(k // seg_ticks, cfg.n_segments - 1)
+    return (seg % N_MOVES) * n_phases + phase
 
 
 # ------------------------------------------------------------------------------------------
@@ -582,9 +624,15 @@ def run_session(
     )
     motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, nc))
     learner = None
-    seg_ticks = int(round(cfg.segment_s * FS))
-    n_phases = max(1, seg_ticks // cfg.policy_ticks)
     if condition == "drift+gpomdp":
+        W0 = None
+        if cfg.policy_w0 is not None:
+            p_s = (cfg.sigma0 if cfg.sigma0 is not None else 0.5 * cfg.sigma_scale) / (
+                cfg.sigma_scale
+            )
+            W0 = np.zeros((na, nc + 1))
+            W0[:, :-1] = np.asarray(cfg.policy_w0, dtype=np.float64)
+            W0[:, -1] = np.log(p_s / (1.0 - p_s))
         learner = GPOMDP(
             nc,
             na,
@@ -592,7 +640,9 @@ def run_session(
             # beta is per 200 Hz tick (the sEMG rate): its 0.5 s memory is kept per decision
             beta=cfg.beta**cfg.policy_ticks,
             sigma_scale=cfg.sigma_scale,
-            n_baselines=n_phases if cfg.baseline == "phase" else 1,
+            sigma0=cfg.sigma0,
+            W0=W0,
+            n_baselines=n_baselines(cfg),
             seed=trial_rng(seed, trial, 3),
         )
     env_stream = cal.envelope_stream()
@@ -678,11 +728,8 @@ def run_session(
             )
             r_acc += r
             if learner is not None and k % cfg.policy_ticks == 0:
-                if k > 0:
-                    phase = (
-                        ((k - 1) % seg_ticks) // cfg.policy_ticks if cfg.baseline == "phase" else 0
-                    )
-                    learner.update(r_acc / cfg.policy_ticks, phase=min(phase, n_phases - 1))
+                if k > 0 and cfg.learn:
+                    learner.update(r_acc / cfg.policy_ticks, phase=baseline_index(cfg, k - 1))
                 a_pol = learner.act(m)
                 r_acc = 0.0
             # --- robot: admittance reference, differential IK, feed-forward of its share
