@@ -294,92 +294,114 @@ void MakeFwdTables(const double* haz, const double* cnt, int64_t K, int64_t Dm, 
   }
 }
 
-void ForwardOne(const double* lb_all, const double* init, const double* trans,
-                const FwdTables& tb, int64_t T, int64_t K, int64_t Dm, double* alpha_out,
-                double* ell_out, double* occ_out, double* rbuf, Ring* rings, double* V,
-                double* work) {
-  double* s = work;          // start weights s_{t-1} (K)
+// Everything a forward pass carries from one step to the next (O(K Dm)): the rings, the chunk
+// scales V (K, Dm) and the start weights s (K); `work` is scratch. The memory is the caller's.
+struct FwdState {
+  double* rbuf;  // 2 K Dm
+  Ring* rings;   // K
+  double* V;     // K Dm
+  double* work;  // 4 K: s, pred, hsum, bt
+};
+
+void ForwardReset(const double* init, int64_t K, int64_t Dm, FwdState* st) {
+  double* s = st->work;
+  for (int64_t i = 0; i < K; ++i) {
+    st->rings[i].buf = st->rbuf + i * 2 * Dm;
+    RingReset(&st->rings[i], Dm);
+    s[i] = init[i];
+    for (int64_t c = 0; c < Dm; ++c) st->V[i * Dm + c] = 1.0;
+  }
+}
+
+// One step of the forward recursion: the (K) log-emissions lb of step t in; the scaled
+// segment-end forward variable a (K) and the filtered occupancy o (K) out; returns
+// log p(z_t | z_{1:t-1}) (-inf when no state can explain z_t: then a = o = 0). The batch pass
+// (ForwardOne) and the online filter (OnlineStep) both run this function.
+double ForwardStep(const double* lb, const double* trans, const FwdTables& tb, int64_t K,
+                   int64_t Dm, FwdState* st, double* a, double* o) {
+  Ring* rings = st->rings;
+  double* V = st->V;
+  double* s = st->work;      // start weights s_{t-1} (K)
   double* pred = s + K;      // predicted occupancy (K)
   double* hsum = pred + K;   // hazard-weighted buffer (K)
   double* bt = hsum + K;     // scaled emissions (K)
   for (int64_t i = 0; i < K; ++i) {
-    rings[i].buf = rbuf + i * 2 * Dm;
-    RingReset(&rings[i], Dm);
-    s[i] = init[i];
-    for (int64_t c = 0; c < Dm; ++c) V[i * Dm + c] = 1.0;
-  }
-  for (int64_t t = 0; t < T; ++t) {
-    const double* lb = lb_all + t * K;
-    for (int64_t i = 0; i < K; ++i) {
-      Ring* r = &rings[i];
-      double* Vi = V + i * Dm;
-      const int64_t* cb = &tb.cb[i * (Dm + 1)];
-      const int64_t nc = tb.nch[i];
-      r->W = Vi[0];
-      RingPush(r, Dm, tb.cap[i], s[i]);
-      double ap = 0.0, ah = 0.0;
-      for (int64_t c = 0; c < nc && cb[c] < r->n; ++c) {
-        const int64_t j0 = cb[c], j1 = std::min(cb[c + 1], r->n);
-        if (c > 0) {  // the entry that just aged into chunk c: from chunk c - 1's form
-          const int64_t a = r->pos + j0;
-          // in an order whose partial products stay between the stored and the converted
-          // value (no premature underflow or overflow)
-          const double ratio = Vi[c - 1] / Vi[c];
-          const double z1 = tb.rzb[i * Dm + c - 1], z2 = tb.rza[i * Dm + c - 1];
-          const double x = ratio >= 1.0 ? r->buf[a] * ratio * z2 * z1
-                                        : r->buf[a] * z1 * z2 * ratio;
-          r->buf[a] = x;
-          r->buf[a < Dm ? a + Dm : a - Dm] = x;
-        }
-        double sp, sh;
-        Dot2(r->buf + r->pos + j0, &tb.crel[i * Dm + j0], &tb.hcrel[i * Dm + j0], j1 - j0, &sp,
-             &sh);
-        ap += Vi[c] * sp;
-        ah += Vi[c] * sh;
+    Ring* r = &rings[i];
+    double* Vi = V + i * Dm;
+    const int64_t* cb = &tb.cb[i * (Dm + 1)];
+    const int64_t nc = tb.nch[i];
+    r->W = Vi[0];
+    RingPush(r, Dm, tb.cap[i], s[i]);
+    double ap = 0.0, ah = 0.0;
+    for (int64_t c = 0; c < nc && cb[c] < r->n; ++c) {
+      const int64_t j0 = cb[c], j1 = std::min(cb[c + 1], r->n);
+      if (c > 0) {  // the entry that just aged into chunk c: from chunk c - 1's form
+        const int64_t ix = r->pos + j0;
+        // in an order whose partial products stay between the stored and the converted
+        // value (no premature underflow or overflow)
+        const double ratio = Vi[c - 1] / Vi[c];
+        const double z1 = tb.rzb[i * Dm + c - 1], z2 = tb.rza[i * Dm + c - 1];
+        const double x = ratio >= 1.0 ? r->buf[ix] * ratio * z2 * z1
+                                      : r->buf[ix] * z1 * z2 * ratio;
+        r->buf[ix] = x;
+        r->buf[ix < Dm ? ix + Dm : ix - Dm] = x;
       }
-      pred[i] = ap;
-      hsum[i] = ah;
+      double sp, sh;
+      Dot2(r->buf + r->pos + j0, &tb.crel[i * Dm + j0], &tb.hcrel[i * Dm + j0], j1 - j0, &sp,
+           &sh);
+      ap += Vi[c] * sp;
+      ah += Vi[c] * sh;
     }
-    // emission offset m_t = max_i (log b + log pred): c_t >= 1 (see _hsmm_ops.py)
-    double m = -kInf, lbmax = -kInf;
-    for (int64_t i = 0; i < K; ++i) {
-      m = std::max(m, lb[i] + std::log(pred[i]));
-      lbmax = std::max(lbmax, lb[i]);
-    }
-    if (!std::isfinite(m)) m = lbmax;
-    double c = 0.0;
-    for (int64_t i = 0; i < K; ++i) {
-      bt[i] = std::exp(std::min(lb[i] - m, kClip));
-      c += pred[i] * bt[i];
-    }
-    double* a = alpha_out + t * K;
-    double* o = occ_out + t * K;
-    for (int64_t i = 0; i < K; ++i) {
-      const double w = c > 0.0 ? bt[i] / c : 0.0;
-      a[i] = w * hsum[i];
-      o[i] = pred[i] * w;
-      Ring* r = &rings[i];
-      double* Vi = V + i * Dm;
-      const int64_t* cb = &tb.cb[i * (Dm + 1)];
-      for (int64_t k = 0; k < tb.nch[i]; ++k) {
-        if (cb[k] >= r->n) {  // empty chunk: its scale is free
-          Vi[k] = 1.0;
-          continue;
-        }
-        double unused;
-        LazyScale(r->buf, r->pos, cb[k], std::min(cb[k + 1], r->n), Dm, &Vi[k], w, &unused);
-      }
-      RingTrim(r);
-    }
-    ell_out[t] = std::log(c) + m;
-    // s_t(i) = sum_j alpha_t(j) A[j, i]
-    for (int64_t i = 0; i < K; ++i) s[i] = 0.0;
-    for (int64_t j = 0; j < K; ++j) {
-      const double aj = a[j];
-      const double* Aj = trans + j * K;
-      for (int64_t i = 0; i < K; ++i) s[i] += aj * Aj[i];
-    }
+    pred[i] = ap;
+    hsum[i] = ah;
   }
+  // emission offset m_t = max_i (log b + log pred): c_t >= 1 (see _hsmm_ops.py)
+  double m = -kInf, lbmax = -kInf;
+  for (int64_t i = 0; i < K; ++i) {
+    m = std::max(m, lb[i] + std::log(pred[i]));
+    lbmax = std::max(lbmax, lb[i]);
+  }
+  if (!std::isfinite(m)) m = lbmax;
+  double c = 0.0;
+  for (int64_t i = 0; i < K; ++i) {
+    bt[i] = std::exp(std::min(lb[i] - m, kClip));
+    c += pred[i] * bt[i];
+  }
+  for (int64_t i = 0; i < K; ++i) {
+    const double w = c > 0.0 ? bt[i] / c : 0.0;
+    a[i] = w * hsum[i];
+    o[i] = pred[i] * w;
+    Ring* r = &rings[i];
+    double* Vi = V + i * Dm;
+    const int64_t* cb = &tb.cb[i * (Dm + 1)];
+    for (int64_t k = 0; k < tb.nch[i]; ++k) {
+      if (cb[k] >= r->n) {  // empty chunk: its scale is free
+        Vi[k] = 1.0;
+        continue;
+      }
+      double unused;
+      LazyScale(r->buf, r->pos, cb[k], std::min(cb[k + 1], r->n), Dm, &Vi[k], w, &unused);
+    }
+    RingTrim(r);
+  }
+  const double ell = std::log(c) + m;
+  // s_t(i) = sum_j alpha_t(j) A[j, i]
+  for (int64_t i = 0; i < K; ++i) s[i] = 0.0;
+  for (int64_t j = 0; j < K; ++j) {
+    const double aj = a[j];
+    const double* Aj = trans + j * K;
+    for (int64_t i = 0; i < K; ++i) s[i] += aj * Aj[i];
+  }
+  return ell;
+}
+
+void ForwardOne(const double* lb_all, const double* init, const double* trans,
+                const FwdTables& tb, int64_t T, int64_t K, int64_t Dm, double* alpha_out,
+                double* ell_out, double* occ_out, FwdState* st) {
+  ForwardReset(init, K, Dm, st);
+  for (int64_t t = 0; t < T; ++t)
+    ell_out[t] = ForwardStep(lb_all + t * K, trans, tb, K, Dm, st, alpha_out + t * K,
+                             occ_out + t * K);
 }
 
 ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
@@ -394,6 +416,7 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
     return ffi::Error::InvalidArgument("hsmm forward: cont must be (..., d_max - 1, K)");
   std::vector<double> haz(K * Dm), cbuf(K * Dm), rbuf(2 * K * Dm), V(K * Dm), work(4 * K);
   std::vector<Ring> rings(K);
+  FwdState st{rbuf.data(), rings.data(), V.data(), work.data()};
   FwdTables tb;
   for (int64_t b = 0; b < sh.nb; ++b) {
     StateMajor(hazard.typed_data() + b * Dm * K, Dm, K, haz.data());
@@ -405,8 +428,7 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
       const int64_t dm = b * M + m;
       ForwardOne(logb.typed_data() + dm * T * K, in, A, tb, T, K, Dm,
                  alpha->typed_data() + dm * T * K, ell->typed_data() + dm * T,
-                 occ->typed_data() + dm * T * K, rbuf.data(), rings.data(), V.data(),
-                 work.data());
+                 occ->typed_data() + dm * T * K, &st);
     }
   }
   return ffi::Error::Success();
@@ -635,6 +657,139 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(HsmmBackward, BackwardImpl,
 #define HSMMGMR_JAXLIB_VERSION "unknown"
 #endif
 
+// The online filter (hsmmgmr.models.online.HSMMFilter): one ForwardStep per control tick on a
+// state kept between calls, owned by a PyCapsule. Plain CPython calls (METH_FASTCALL, buffer
+// protocol), not XLA: a JAX dispatch per tick would cost more than the whole step.
+namespace {
+
+constexpr const char* kOnlineName = "hsmmgmr.models._hsmm_kernel.OnlineForward";
+
+struct Online {
+  int64_t K = 0, Dm = 0;
+  std::vector<double> init, trans, rbuf, V, work, a, o;
+  std::vector<Ring> rings;
+  FwdTables tb;
+  FwdState st{};
+};
+
+void OnlineFree(PyObject* cap) {
+  delete static_cast<Online*>(PyCapsule_GetPointer(cap, kOnlineName));
+}
+
+// A C-contiguous float64 buffer of exactly n values (writable if asked); false with a
+// ValueError naming `what` otherwise.
+bool GetF64(PyObject* obj, Py_ssize_t n, bool writable, const char* what, Py_buffer* view) {
+  const int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+  if (PyObject_GetBuffer(obj, view, flags) < 0) return false;
+  const bool ok = view->itemsize == 8 && view->format != nullptr &&
+                  std::string(view->format) == "d" && view->len == n * 8;
+  if (!ok) {
+    PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous float64 buffer of %zd values",
+                 what, n);
+    PyBuffer_Release(view);
+    return false;
+  }
+  return true;
+}
+
+Online* GetOnline(PyObject* cap) {
+  return static_cast<Online*>(PyCapsule_GetPointer(cap, kOnlineName));
+}
+
+}  // namespace
+
+// online_new(K, d_max, init (K), trans (K, K), hazard (d_max, K), cont (d_max - 1, K))
+static PyObject* OnlineNew(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 6) {
+    PyErr_SetString(PyExc_TypeError, "online_new(K, d_max, init, trans, hazard, cont)");
+    return nullptr;
+  }
+  const long long K = PyLong_AsLongLong(args[0]), Dm = PyLong_AsLongLong(args[1]);
+  if (PyErr_Occurred()) return nullptr;
+  if (K < 1 || Dm < 1) {
+    PyErr_SetString(PyExc_ValueError, "online_new: K and d_max must be >= 1");
+    return nullptr;
+  }
+  Py_buffer vi, vt, vh, vc;
+  if (!GetF64(args[2], K, false, "init", &vi)) return nullptr;
+  if (!GetF64(args[3], K * K, false, "trans", &vt)) {
+    PyBuffer_Release(&vi);
+    return nullptr;
+  }
+  if (!GetF64(args[4], Dm * K, false, "hazard", &vh)) {
+    PyBuffer_Release(&vi);
+    PyBuffer_Release(&vt);
+    return nullptr;
+  }
+  if (!GetF64(args[5], (Dm - 1) * K, false, "cont", &vc)) {
+    PyBuffer_Release(&vi);
+    PyBuffer_Release(&vt);
+    PyBuffer_Release(&vh);
+    return nullptr;
+  }
+  Online* on = new Online();
+  on->K = K;
+  on->Dm = Dm;
+  const double* pi = static_cast<const double*>(vi.buf);
+  const double* pt = static_cast<const double*>(vt.buf);
+  on->init.assign(pi, pi + K);
+  on->trans.assign(pt, pt + K * K);
+  std::vector<double> haz(K * Dm), cbuf(K * Dm, 0.0);
+  StateMajor(static_cast<const double*>(vh.buf), Dm, K, haz.data());
+  if (Dm > 1) StateMajor(static_cast<const double*>(vc.buf), Dm - 1, K, cbuf.data());
+  PyBuffer_Release(&vi);
+  PyBuffer_Release(&vt);
+  PyBuffer_Release(&vh);
+  PyBuffer_Release(&vc);
+  MakeFwdTables(haz.data(), cbuf.data(), K, Dm, &on->tb);
+  on->rbuf.assign(2 * K * Dm, 0.0);
+  on->V.assign(K * Dm, 1.0);
+  on->work.assign(4 * K, 0.0);
+  on->a.assign(K, 0.0);
+  on->o.assign(K, 0.0);
+  on->rings.resize(K);
+  on->st = FwdState{on->rbuf.data(), on->rings.data(), on->V.data(), on->work.data()};
+  ForwardReset(on->init.data(), K, Dm, &on->st);
+  PyObject* cap = PyCapsule_New(on, kOnlineName, OnlineFree);
+  if (cap == nullptr) delete on;
+  return cap;
+}
+
+static PyObject* OnlineReset(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  Online* on = nargs == 1 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_reset(state)");
+    return nullptr;
+  }
+  ForwardReset(on->init.data(), on->K, on->Dm, &on->st);
+  Py_RETURN_NONE;
+}
+
+// online_step(state, lb (K), h (K, written)) -> log p(z_t | z_{1:t-1}); h is the filtered
+// occupancy normalised to sum 1, or all 0 (and the result -inf) when no state explains z_t.
+static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  Online* on = nargs == 3 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_step(state, lb, h)");
+    return nullptr;
+  }
+  Py_buffer vl, vh;
+  if (!GetF64(args[1], on->K, false, "lb", &vl)) return nullptr;
+  if (!GetF64(args[2], on->K, true, "h", &vh)) {
+    PyBuffer_Release(&vl);
+    return nullptr;
+  }
+  const double ell = ForwardStep(static_cast<const double*>(vl.buf), on->trans.data(), on->tb,
+                                 on->K, on->Dm, &on->st, on->a.data(), on->o.data());
+  double* h = static_cast<double*>(vh.buf);
+  double so = 0.0;
+  for (int64_t i = 0; i < on->K; ++i) so += on->o[i];
+  for (int64_t i = 0; i < on->K; ++i) h[i] = so > 0.0 ? on->o[i] / so : 0.0;
+  PyBuffer_Release(&vl);
+  PyBuffer_Release(&vh);
+  return PyFloat_FromDouble(so > 0.0 ? ell : -kInf);
+}
+
 static PyObject* Handlers(PyObject*, PyObject*) {
   PyObject* d = PyDict_New();
   if (d == nullptr) return nullptr;
@@ -660,10 +815,16 @@ static PyObject* BuildInfo(PyObject*, PyObject*) {
 static PyMethodDef kMethods[] = {
     {"handlers", Handlers, METH_NOARGS, "dict: target name -> PyCapsule of the FFI handler"},
     {"build_info", BuildInfo, METH_NOARGS, "dict: jaxlib / XLA FFI API version at build time"},
+    {"online_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineNew)),
+     METH_FASTCALL, "online_new(K, d_max, init, trans, hazard, cont) -> state"},
+    {"online_reset", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineReset)),
+     METH_FASTCALL, "online_reset(state): start a new sequence"},
+    {"online_step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineStep)),
+     METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
     {nullptr, nullptr, 0, nullptr}};
 
 static struct PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_hsmm_kernel",
-                                     "Compiled HSMM forward/backward kernels (XLA FFI).", -1,
+                                     "Compiled HSMM forward/backward kernels (XLA FFI) and the online forward step.", -1,
                                      kMethods};
 
 PyMODINIT_FUNC PyInit__hsmm_kernel(void) { return PyModule_Create(&kModule); }

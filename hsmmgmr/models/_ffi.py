@@ -72,6 +72,13 @@ def _load() -> tuple[bool, str]:
             f"load ({exc}); reinstall with a C++17 compiler: pip install -e .",
         )
         return _state
+    if not hasattr(_hsmm_kernel, "online_step"):
+        _state = (
+            False,
+            "the compiled HSMM kernel is from an older hsmmgmr (no online step); rebuild it: "
+            "pip install -e .",
+        )
+        return _state
     try:
         for name, capsule in _hsmm_kernel.handlers().items():
             jax.ffi.register_ffi_target(name, capsule, platform="cpu")
@@ -120,6 +127,15 @@ def status() -> str:
 def _require() -> None:
     if not available():
         raise RuntimeError(f"the HSMM FFI kernel cannot be used: {reason()}")
+
+
+def kernel():
+    """The extension module itself (its ``online_new`` / ``online_reset`` / ``online_step``
+    run the online filter's step); RuntimeError when it is not available."""
+    _require()
+    from hsmmgmr.models import _hsmm_kernel
+
+    return _hsmm_kernel
 
 
 def _f64(name: str, x):

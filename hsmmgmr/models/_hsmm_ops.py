@@ -176,15 +176,31 @@ def _fwd_tables(tab: HSMMTables, B: int) -> tuple[Array, Array, Array, Array, Ar
     return KS, W1, W2, haz[:, 0:1], sigB
 
 
+def forward_carry(tab: HSMMTables, M: int) -> tuple[Array, Array]:
+    """The forward pass's state before the first step, for :func:`forward_blocked`'s
+    ``carry``: the normalised buffer F (K, M, Dm) (empty) and the start weights s (K, M)."""
+    Dm, K = tab.pmf.shape
+    F0 = jnp.zeros((K, M, Dm), tab.pmf.dtype)
+    s0 = jnp.broadcast_to(tab.init[:, None], (K, M))
+    return F0, s0
+
+
 def forward_blocked(
-    tab: HSMMTables, logb: Array, B: int, with_occ: bool = True
-) -> tuple[Array, Array, Array | None]:
+    tab: HSMMTables,
+    logb: Array,
+    B: int,
+    with_occ: bool = True,
+    carry: tuple[Array, Array] | None = None,
+    return_carry: bool = False,
+) -> tuple:
     """Blocked scaled forward pass over a batch of padded sequences.
 
     logb : (M, T, K) with T a multiple of B. Returns alpha (M, T, K) (alpha_t / p(z_{1:t})),
     ell (M, T) (log p(z_t | z_{1:t-1})), occ (M, T, K) (filtered occupancy; None unless
     ``with_occ``). Internally state-major layouts (K, M, ...) keep the block contractions
-    batched GEMMs.
+    batched GEMMs. ``carry`` (:func:`forward_carry`'s layout) continues a pass where an
+    earlier call with ``return_carry`` (which appends the final carry to the results)
+    stopped: the online filter's fallback runs this with T = B = 1, one tick at a time.
     """
     M, T, K = logb.shape
     Dm = tab.pmf.shape[0]
@@ -228,13 +244,22 @@ def forward_blocked(
             Fn = E[..., :Dm]
         return (Fn, s), outs
 
-    F0 = jnp.zeros((K, M, Dm), dt)
-    s0 = jnp.broadcast_to(tab.init[:, None], (K, M))
-    _, outs = lax.scan(block, (F0, s0), (lbb, lbmax))
+    c_end, outs = lax.scan(block, forward_carry(tab, M) if carry is None else carry, (lbb, lbmax))
     alpha = outs[0].transpose(3, 0, 1, 2).reshape(M, T, K)
     ell = outs[1].transpose(2, 0, 1).reshape(M, T)
     occ = outs[2].transpose(3, 0, 1, 2).reshape(M, T, K) if with_occ else None
-    return alpha, ell, occ
+    return (alpha, ell, occ, c_end) if return_carry else (alpha, ell, occ)
+
+
+@jax.jit
+def forward_tick(
+    tab: HSMMTables, lb: Array, carry: tuple[Array, Array]
+) -> tuple[Array, Array, tuple[Array, Array]]:
+    """One online step of :func:`forward_blocked` (T = B = 1, one sequence): lb (K,) ->
+    (occupancy (K,), log p(z_t | z_{1:t-1}), next carry). The online filter's pure-JAX path
+    (the compiled one is ``online_step`` of ``csrc/hsmm_kernel.cc``)."""
+    _, ell, occ, c = forward_blocked(tab, lb[None, None, :], 1, True, carry, True)
+    return occ[0, 0], ell[0, 0], c
 
 
 def backward_blocked(

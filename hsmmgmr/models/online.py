@@ -7,11 +7,15 @@
 * :class:`OnlineRegressorGroup` -- several regressors on the same input (the method's motion
   and stiffness models) advanced in one stacked step.
 
-Everything is pure numpy and runs the same recursion and scalings as the batch
-:meth:`hsmmgmr.models.HSMM.forward` (JAX), so both agree to rounding (~1e-14). The objects are
+The forward recursion of a tick is not written here: it is the batch pass's own step, run
+one tick at a time (:class:`ForwardRecursion`): the compiled ``ForwardStep`` of
+``csrc/hsmm_kernel.cc`` (the one the batch FFI kernel loops over) when the extension loads, else
+the pure-JAX :func:`._hsmm_ops.forward_blocked` with blocks of one step (slower: a JAX call per
+tick). The emission densities and the regression are numpy. Online and batch
+:meth:`hsmmgmr.models.HSMM.forward` agree to rounding (~1e-14, tested). The objects are
 built from a fitted model by :meth:`HSMM.filter <hsmmgmr.models.HSMM.filter>` and
 :meth:`HSMM.online_regressor <hsmmgmr.models.HSMM.online_regressor>`; this module only reads
-the model's public ``params_``, ``n_dims`` and :meth:`~hsmmgmr.models.HSMM.tables`.
+the model's public ``params_``, ``n_dims``, ``backend`` and :meth:`~hsmmgmr.models.HSMM.tables`.
 """
 
 from __future__ import annotations
@@ -20,18 +24,27 @@ import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
+import jax.numpy as jnp
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hsmmgmr.models import _ffi
+from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._gaussian import stack_whitened, whiten, whitened_log_density
+from hsmmgmr.models._jax import x64
 from hsmmgmr.models.gmr import ConditionalFactors, conditional_factors, contracting_factors
+from hsmmgmr.models.params import HSMMTables
 
 if TYPE_CHECKING:  # only for annotations: hsmm.py imports this module
     from hsmmgmr.models.hsmm import HSMM
 
-__all__ = ["FilterLostError", "HSMMFilter", "OnlineRegressor", "OnlineRegressorGroup"]
-
-_CLIP = 700.0  # exp(700) ~ 1e304: finite; as the batch kernels (_hsmm_ops._CLIP)
+__all__ = [
+    "FilterLostError",
+    "ForwardRecursion",
+    "HSMMFilter",
+    "OnlineRegressor",
+    "OnlineRegressorGroup",
+]
 
 
 class FilterLostError(ValueError):
@@ -40,13 +53,83 @@ class FilterLostError(ValueError):
     allows). A ``ValueError``; callers that recover (reset and go on) catch this one only."""
 
 
+class ForwardRecursion:
+    """The forward recursion of docs/method.md §4 advanced one sample at a time.
+
+    The state is O(K d_max) (the normalised segment buffer and the start weights). ``backend``
+    ``"ffi"`` runs ``ForwardStep`` of the compiled kernel (the function its batch pass loops
+    over), ``"jax"`` runs :func:`._hsmm_ops.forward_tick` (the batch JAX pass with blocks of
+    one step); ``"auto"`` picks the compiled one when it loads.
+
+    Parameters
+    ----------
+    tables : :class:`.params.HSMMTables` of the model (numpy float64).
+    backend : ``"auto"``, ``"ffi"`` or ``"jax"``.
+
+    Attributes
+    ----------
+    backend : the resolved backend.
+    """
+
+    def __init__(self, tables: HSMMTables, backend: str = "auto") -> None:
+        self.backend = ops.resolve_backend(backend)
+        Dm, K = tables.pmf.shape
+        self._K = K
+        if self.backend == "ffi":
+            self._kernel = _ffi.kernel()
+            self._state = self._kernel.online_new(
+                K,
+                Dm,
+                *(
+                    np.ascontiguousarray(a, dtype=np.float64)
+                    for a in (tables.init, tables.trans, tables.hazard, tables.cont)
+                ),
+            )
+        else:
+            with x64():
+                self._tab = HSMMTables(*(jnp.asarray(a, dtype=jnp.float64) for a in tables))
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new sequence."""
+        if self.backend == "ffi":
+            self._kernel.online_reset(self._state)
+        else:
+            with x64():
+                self._carry = ops.forward_carry(self._tab, 1)
+
+    def step(self, log_emissions: np.ndarray) -> tuple[np.ndarray, float]:
+        """Advance one sample.
+
+        Parameters
+        ----------
+        log_emissions : (K,) float64 ``log b_t(i)`` [nats].
+
+        Returns
+        -------
+        h : (K,) filtered state probabilities, summing to one (all 0 when no state can
+            explain the sequence any more).
+        ell : ``log p(x_t | x_1..x_t-1)`` [nats]; ``-inf`` when ``h`` is all 0.
+        """
+        if self.backend == "ffi":
+            h = np.empty(self._K)
+            return h, self._kernel.online_step(self._state, log_emissions, h)
+        with x64():
+            occ, ell, self._carry = ops.forward_tick(self._tab, log_emissions, self._carry)
+        occ = np.asarray(occ, dtype=np.float64)
+        so = float(occ.sum())
+        if not so > 0.0:
+            return np.zeros(self._K), -math.inf
+        return occ / so, float(ell)
+
+
 class HSMMFilter:
     """Online filtered state probabilities ``h_t = P(s_t | x_1..x_t)`` on ``dims``.
 
-    O(K d_max) state (the normalised segment buffer ``F`` of :mod:`._hsmm_ops`, laid out
-    state-major (K, d_max), and the start weights). Emission densities use precomputed inverse
-    Cholesky factors of the marginal covariances on ``dims``, stacked so that one matrix-vector
-    product evaluates all K Mahalanobis vectors (:func:`._gaussian.whiten`).
+    Emission densities use precomputed inverse Cholesky factors of the marginal covariances on
+    ``dims``, stacked so that one matrix-vector product evaluates all K Mahalanobis vectors
+    (:func:`._gaussian.whiten`); the recursion is a :class:`ForwardRecursion` (O(K d_max)
+    state) on the model's backend.
 
     Parameters
     ----------
@@ -63,6 +146,7 @@ class HSMMFilter:
     trans : (K, K) transitions ``trans[j, i] = P(next i | j)``.
     hazard : (K, d_max) ``p_i(d) / S_i(d)`` (end of a segment that has lasted d samples).
     cont : (K, d_max - 1) ``S_i(d + 1) / S_i(d)`` (it goes on).
+    recursion : the :class:`ForwardRecursion`; ``recursion.backend`` says which one runs.
     t : number of steps since the last :meth:`reset`.
     log_norm_ : ``log p(x_1..x_t)`` accumulated by the steps [nats].
     """
@@ -74,24 +158,19 @@ class HSMMFilter:
         tab = model.tables()
         self.init = tab.init
         self.trans = np.ascontiguousarray(tab.trans)
-        # state-major (K, d_max) layout: reductions over d run along contiguous rows
+        # state-major (K, d_max) views of the duration tables, for readers of the attributes
         self.hazard = np.ascontiguousarray(tab.hazard.T)
         self.cont = np.ascontiguousarray(tab.cont.T)
         mu = p.means[:, self.dims]
         cov = p.covs[:, self.dims][:, :, self.dims]
         self.n_states, self.n_inputs = mu.shape
         self.emission = whiten(mu, cov)
-        K, Dm = self.n_states, tab.pmf.shape[0]
-        self._ones = np.ones(Dm)
-        self._bufs = (np.zeros((K, Dm)), np.zeros((K, Dm)))
-        self._logp = np.empty(K)
+        self.recursion = ForwardRecursion(tab, model.backend)
         self.reset()
 
     def reset(self) -> None:
         """Start a new sequence."""
-        self._i = 0
-        self._bufs[0][:] = 0.0
-        self._s = self.init.copy()
+        self.recursion.reset()
         self.t = 0
         self.log_norm_ = 0.0
 
@@ -128,35 +207,20 @@ class HSMMFilter:
         FilterLostError
             When no state can explain the sequence any more (call :meth:`reset`).
         """
-        x = self.inputs(x)
-        lb = self.log_emissions(x)
-        F = self._bufs[self._i]
-        S = self._bufs[1 - self._i]
-        S[:, 0] = self._s
-        np.multiply(F[:, :-1], self.cont, out=S[:, 1:])
-        pred = S @ self._ones
-        pos = pred > 0
-        lp = np.log(pred, out=self._logp, where=pos)
-        if not pos.all():
-            lp[~pos] = -np.inf
-        m = np.max(lb + lp)
-        if not np.isfinite(m):
-            m = np.max(lb)
-        bt = np.exp(np.minimum(lb - m, _CLIP))
-        c = pred @ bt
-        w = bt / c if c > 0 else np.zeros_like(bt)
-        S *= w[:, None]
-        alpha = np.einsum("kd,kd->k", self.hazard, S)
-        self._s = alpha @ self.trans
-        self._i = 1 - self._i
+        return self.advance(self.log_emissions(self.inputs(x)))
+
+    def advance(self, log_emissions: np.ndarray) -> np.ndarray:
+        """Advance one sample whose (K,) log-emission densities are given [nats] (what
+        :meth:`step` does after :meth:`log_emissions`; a group of filters on the same input
+        evaluates all their densities in one product). Returns ``h_t`` (K,); raises
+        :class:`FilterLostError` as :meth:`step`."""
+        h, ell = self.recursion.step(np.ascontiguousarray(log_emissions, dtype=np.float64))
         self.t += 1
-        self.log_norm_ += (math.log(c) + m) if c > 0 else -math.inf
+        self.log_norm_ += ell
         # h_t(i) = P(s_t = i | x_1..x_t): the running segments weighed by the duration
-        # survival (the buffer rows), not the segment-end alpha (method.md §4)
-        occ = pred * w
-        so = occ.sum()
-        if so > 0:
-            return occ / so
+        # survival, not the segment-end alpha (method.md §4)
+        if ell > -math.inf:
+            return h
         raise FilterLostError(
             f"x_t at tick {self.t - 1}: no state of the model can explain the input sequence "
             "(the forward variable has no mass left: the input is far from every "
@@ -243,11 +307,11 @@ class OnlineRegressorGroup:
     """Several :class:`OnlineRegressor` s driven by the same input, advanced in one call.
 
     The method runs two HSMMs per control tick on the same measured ``q`` (model 1 -> ``dq*``,
-    model 2 -> ``k*``). When the models share ``K``, ``d_max`` and the input/output sizes, their
-    filter buffers are stacked and every numpy operation of :meth:`HSMMFilter.step` is done once
-    for all of them, which halves the per-tick interpreter overhead for two models. The numbers
-    are those of the individual regressors (to rounding); other combinations fall back to
-    stepping the members one after the other.
+    model 2 -> ``k*``). When the models share ``K`` and the input/output sizes, the emission
+    densities of all members are one stacked product and the regression another; each
+    member's forward recursion then advances on its own rows
+    (:meth:`HSMMFilter.advance`). The numbers are those of the individual regressors (to
+    rounding); other combinations step the members one after the other.
 
     Parameters
     ----------
@@ -256,7 +320,7 @@ class OnlineRegressorGroup:
     Attributes
     ----------
     regressors : the members.
-    stacked : whether the members run as one stacked step.
+    stacked : whether the members' densities and regressions run stacked.
     h_ : (n, K) weights of the last step (a list of (K_i,) arrays when the members' K differ).
 
     ``step(x_t)`` returns a list of ``y*_t`` (one per member). When a member's filter has no
@@ -273,7 +337,6 @@ class OnlineRegressorGroup:
         same = all(
             f.n_states == f0.n_states
             and f.n_inputs == f0.n_inputs
-            and f.hazard.shape == f0.hazard.shape
             and r.factors.gain.shape == regs[0].factors.gain.shape
             for r, f in zip(regs, fs, strict=True)
         )
@@ -282,18 +345,10 @@ class OnlineRegressorGroup:
         if not self.stacked:
             return
         n, K, Din = len(regs), f0.n_states, f0.n_inputs
-        self._n, self._K, self._Din = n, K, Din
+        self._Din = Din
+        self._filters = fs
         self._emission = stack_whitened([f.emission for f in fs])  # const (n, K)
-        self._hazard = np.concatenate([f.hazard for f in fs])  # (nK, Dm)
-        self._cont = np.concatenate([f.cont for f in fs])
-        self._trans = np.stack([f.trans for f in fs])  # (n, K, K)
-        self._init = np.stack([f.init for f in fs])
-        Dm = self._hazard.shape[1]
-        self._HW = np.ascontiguousarray(
-            np.stack([np.ones_like(self._hazard), self._hazard], axis=1)
-        )  # (nK, 2, Dm): row sums and hazard-weighted sums of the buffer in one matmul
-        self._bufs = (np.zeros((n * K, Dm)), np.zeros((n * K, Dm)))
-        self._logp = np.empty((n, K))
+        self._h = np.empty((n, K))
         self._b = np.stack([r.offsets for r in regs])  # (n, K, Dout)
         Dout = regs[0].factors.gain.shape[1]
         self._G = np.stack(
@@ -306,10 +361,6 @@ class OnlineRegressorGroup:
         """Start a new sequence for every member."""
         for r in self.regressors:
             r.reset()
-        if self.stacked:
-            self._i = 0
-            self._bufs[0][:] = 0.0
-            self._s = self._init.copy()
         self.h_ = None
 
     def step(self, x: ArrayLike) -> list[np.ndarray]:
@@ -332,45 +383,11 @@ class OnlineRegressorGroup:
             return out
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         if x.size != self._Din:
-            x = self.regressors[0].filter.inputs(x)
-        n, K = self._n, self._K
+            x = self._filters[0].inputs(x)
         lb = whitened_log_density(x, self._emission)  # (n, K)
-        F = self._bufs[self._i]
-        S = self._bufs[1 - self._i]
-        S[:, 0] = self._s.reshape(-1)
-        np.multiply(F[:, :-1], self._cont, out=S[:, 1:])
-        # pred (before the emission) and the hazard-weighted sum in one product
-        r = np.matmul(self._HW, S[:, :, None])[:, :, 0]  # (nK, 2)
-        pred = r[:, 0].reshape(n, K)
-        pos = pred > 0
-        lp = np.log(pred, out=self._logp, where=pos)
-        if not pos.all():
-            lp[~pos] = -np.inf
-        lp += lb
-        m = lp.max(axis=1, keepdims=True)
-        if not np.isfinite(m).all():
-            m = np.where(np.isfinite(m), m, np.max(lb, axis=1, keepdims=True))
-        lb -= m
-        np.minimum(lb, _CLIP, out=lb)
-        bt = np.exp(lb, out=lb)
-        c = np.sum(pred * bt, axis=1, keepdims=True)
-        w = np.divide(bt, c, out=bt, where=c > 0)
-        if not (c > 0).all():
-            w[(c <= 0)[:, 0]] = 0.0
-        wf = w.reshape(-1)
-        S *= wf[:, None]
-        alpha = (r[:, 1] * wf).reshape(n, K)
-        self._s = np.matmul(alpha[:, None, :], self._trans)[:, 0]
-        self._i = 1 - self._i
-        # filtered state probabilities (survival-weighted running segments, method.md §4)
-        h = pred * w
-        so = h.sum(1, keepdims=True)
-        if not (so > 0).all():
-            raise FilterLostError(
-                "x_t: no state of a model can explain the input sequence (the forward "
-                "variable has no mass left); call reset() to start again"
-            )
-        h /= so
+        h = np.empty_like(self._h)
+        for k, (f, r) in enumerate(zip(self._filters, self.regressors, strict=True)):
+            h[k] = r.h_ = f.advance(lb[k])
         self.h_ = h
         hb = np.matmul(h[:, None, :], self._b)[:, 0]
         hg = np.matmul(h[:, None, :], self._G)[:, 0].reshape(self._shape)

@@ -178,13 +178,27 @@ def test_forward_equals_naive_method_section4():
     np.testing.assert_allclose(m.forward(x[:, dims], dims), h, atol=0)
 
 
+_BACKENDS = [
+    "jax",
+    pytest.param(
+        "ffi",
+        marks=pytest.mark.skipif(
+            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+            reason="the compiled HSMM kernel is not built",
+        ),
+    ),
+]
+
+
+@pytest.mark.parametrize("backend", _BACKENDS)
 @pytest.mark.parametrize("K,D,d_max,T", [(2, 1, 3, 7), (3, 2, 4, 6), (2, 2, 6, 8)])
-def test_forward_equals_brute_force_right_censored(K, D, d_max, T):
+def test_forward_equals_brute_force_right_censored(K, D, d_max, T, backend):
     """h_t = P(s_t | x_1..x_t) from enumerating every right-censored segmentation of 1..t,
-    for batch forward, the online filter and the online group (1e-9)."""
+    for batch forward and the online filter, on both backends (1e-9)."""
     rng = np.random.default_rng(100 + K * 10 + d_max)
     par = random_params(rng, K, D, d_max)
     m = HSMM.from_params(HSMMParams(*par), d_max)
+    m.backend = backend
     x = rng.normal(0, 1, (T, D))
     dims = list(range(D))
     ref = brute_force_filtered(x, *par, d_max)
@@ -194,8 +208,10 @@ def test_forward_equals_brute_force_right_censored(K, D, d_max, T):
     np.testing.assert_allclose(np.array([f.step(xt) for xt in x]), ref, rtol=1e-9, atol=1e-12)
 
 
-def test_filter_step_equals_forward_whole_trajectory():
-    """Online filter (numpy, one tick at a time) = batch forward to 1e-12 over T = 400."""
+@pytest.mark.parametrize("backend", _BACKENDS)
+def test_filter_step_equals_forward_whole_trajectory(backend):
+    """Online filter (one tick at a time) = batch forward to 1e-12 over T = 400, on each
+    backend, and the online ticks of the two backends agree."""
     rng = np.random.default_rng(8)
     K, D, d_max = 5, 4, 60
     pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
@@ -204,8 +220,11 @@ def test_filter_step_equals_forward_whole_trajectory():
     data, _ = m.sample(1, rng=0, length=400)
     x = data[0]
     dims = [1, 3]
-    h = m.forward(x, dims)
+    m.backend = "jax"
+    h = m.forward(x, dims)  # the reference: the batch JAX pass
+    m.backend = backend
     f = m.filter(dims)
+    assert f.recursion.backend == backend
     hs = np.array([f.step(xt) for xt in x])  # full rows
     assert np.max(np.abs(hs - h)) < 1e-12
     f.reset()
