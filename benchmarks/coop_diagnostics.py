@@ -150,7 +150,7 @@ def _sweep_job(args: tuple) -> tuple:
     return key, trial, r["rms_error_last_m"], r["diverged"]
 
 
-def sweep(task: str, seeds: list[int], trials: int, nseg: int, alphas, baselines, jobs: int):
+def sweep(task: str, seeds: list[int], trials: int, nseg: int, alphas, baselines, jobs: int, betas):
     """Condition 4 over a grid of (alpha_p, baseline) on the given seeds, beside conditions
     2 and 3 of the same trials; prints per setting the recovered share of the drift's loss
     (ratio of the mean paired differences over the last third, the study's definition), the
@@ -167,34 +167,36 @@ def sweep(task: str, seeds: list[int], trials: int, nseg: int, alphas, baselines
             jobs_l += [(c, i, seed, base, (seed, c)) for c in ("fixed", "drift")]
             for a in alphas:
                 for b in baselines:
-                    cfg = replace(base, alpha_p=a, baseline=b)
-                    jobs_l.append(("drift+gpomdp", i, seed, cfg, (seed, a, b)))
+                    for bt in betas:
+                        cfg = replace(base, alpha_p=a, baseline=b, beta=bt)
+                        jobs_l.append(("drift+gpomdp", i, seed, cfg, (seed, a, b, bt)))
     res: dict = {}
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
         for key, i, e, div in ex.map(_sweep_job, jobs_l):
             res.setdefault(key, {})[i] = (e, div)
     print(f"sweep: task {task}, seeds {seeds}, {trials} trials x {nseg} segments")
     print(
-        "| seed | alpha_p | baseline | recovered share | log ratio drift/learner [95 %] | "
-        "diverged |"
+        "| seed | alpha_p | baseline | beta per decision | recovered share | "
+        "log ratio drift/learner [95 %] | diverged |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for seed in seeds:
         fx, dr = res[(seed, "fixed")], res[(seed, "drift")]
         for a in alphas:
             for b in baselines:
-                lr = res[(seed, a, b)]
-                ok = [i for i in range(trials) if not lr[i][1] and not dr[i][1] and not fx[i][1]]
-                loss = np.array([dr[i][0] - fx[i][0] for i in ok])
-                gain = np.array([dr[i][0] - lr[i][0] for i in ok])
-                logr = np.log([dr[i][0] / lr[i][0] for i in ok])
-                m, lo, hi = mean_interval(logr) if len(ok) else (np.nan,) * 3
-                share = gain.mean() / loss.mean() if len(ok) else np.nan
-                ndiv = sum(lr[i][1] for i in range(trials))
-                print(
-                    f"| {seed} | {a:g} | {b} | {100 * share:.0f} % | {m:.3f} [{lo:.3f}, "
-                    f"{hi:.3f}] | {ndiv}/{trials} |"
-                )
+                for bt in betas:
+                    lr = res[(seed, a, b, bt)]
+                    ok = [i for i in range(trials) if not (lr[i][1] or dr[i][1] or fx[i][1])]
+                    loss = np.array([dr[i][0] - fx[i][0] for i in ok])
+                    gain = np.array([dr[i][0] - lr[i][0] for i in ok])
+                    logr = np.log([dr[i][0] / lr[i][0] for i in ok])
+                    m, lo, hi = mean_interval(logr) if len(ok) else (np.nan,) * 3
+                    share = gain.mean() / loss.mean() if len(ok) else np.nan
+                    ndiv = sum(lr[i][1] for i in range(trials))
+                    print(
+                        f"| {seed} | {a:g} | {b} | {bt:.4g} | {100 * share:.0f} % | {m:.3f} "
+                        f"[{lo:.3f}, {hi:.3f}] | {ndiv}/{trials} |"
+                    )
 
 
 def main(argv=None) -> int:
@@ -215,18 +217,36 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--alphas", type=float, nargs="*", default=None)
     ap.add_argument("--baselines", nargs="*", default=["phase", "move"])
+    ap.add_argument(
+        "--betas", type=float, nargs="*", default=[0.99], help="trace discount per decision"
+    )
+    ap.add_argument("--baseline", default=None, help="single-run diagnostics: the baseline")
+    ap.add_argument("--beta", type=float, default=None, help="single-run: beta per decision")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
     nseg = args.segments or (14 if args.task == "1d" else 12)
     if args.sweep_seeds:
         alphas = args.alphas or [SessionConfig.for_task(args.task).alpha_p]
         t0 = time.perf_counter()
-        sweep(args.task, args.sweep_seeds, args.trials, nseg, alphas, args.baselines, args.jobs)
+        sweep(
+            args.task,
+            args.sweep_seeds,
+            args.trials,
+            nseg,
+            alphas,
+            args.baselines,
+            args.jobs,
+            args.betas,
+        )
         print(f"load {os.getloadavg()[0]:.1f}, {time.perf_counter() - t0:.0f} s")
         return 0
     cfg = SessionConfig.for_task(args.task, n_segments=nseg)
     if args.alpha_p is not None:
         cfg = replace(cfg, alpha_p=args.alpha_p)
+    if args.baseline is not None:
+        cfg = replace(cfg, baseline=args.baseline)
+    if args.beta is not None:
+        cfg = replace(cfg, beta=args.beta)
     sim.GPOMDP = _Recorder  # record the learner's updates in this process
     print(
         f"task {args.task}, seed {args.seed}, {nseg} segments, alpha_p {cfg.alpha_p:g}; "
@@ -265,7 +285,22 @@ def main(argv=None) -> int:
         }
         loss = e["drift"] - e["fixed"]
         rows.append((e, loss, expl, gs))
+        n_ev = (cfg.n_segments - 1) * cfg.segment_s * sim.FS
+        rew = {
+            k: v["reward_total"] / n_ev
+            for k, v in (
+                ("fixed", fixed),
+                ("drift", drift),
+                ("ceil", ceil),
+                ("ceil2", ceil2),
+                ("learn", learn),
+            )
+        }
         print(f"\ntrial {i} ({time.perf_counter() - t0:.0f} s)")
+        print(
+            "  mean reward per tick (eq. 21): fixed {fixed:.3f}  drift {drift:.3f}  frozen W_c "
+            "{ceil:.3f}  refit {ceil2:.3f}  learner {learn:.3f}".format(**rew)
+        )
         print(
             "  last-third RMS (cm): fixed {fixed:.2f}  drift {drift:.2f}  frozen W_c {ceil:.2f}"
             "  frozen W_c refit {ceil2:.2f}  learner {learn:.2f}".format(

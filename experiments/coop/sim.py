@@ -106,7 +106,10 @@ class SessionConfig:
     #: "phase": one baseline per decision index within a segment; "move": one per decision
     #: index and move of the task's 4-move cycle; "running": appendix B's single mean
     baseline: str = "phase"
+    #: trace discount per learner decision (appendix B's step t; seed: 0.99). "tick": per
+    #: 200 Hz tick instead (beta ** policy_ticks per decision, the first study's reading)
     beta: float = 0.99
+    beta_per: str = "decision"
     sigma_scale: float = 1.0
     #: initial spread of the policy, N (None: sigma_scale / 2, the seed's w_i9 = 0)
     sigma0: float | None = None
@@ -181,6 +184,8 @@ class SessionConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.move_s > self.segment_s:
             raise ValueError("move_s must not exceed segment_s")
+        if self.beta_per not in ("decision", "tick"):
+            raise ValueError(f"beta_per must be 'decision' or 'tick', got {self.beta_per!r}")
         if self.baseline not in BASELINES:
             raise ValueError(f"baseline must be one of {BASELINES}, got {self.baseline!r}")
         if int(self.n_segments) < 3:
@@ -223,6 +228,37 @@ def baseline_index(cfg: SessionConfig, k: int) -> int:
         return phase
     seg = min(k // seg_ticks, cfg.n_segments - 1)
     return (seg % N_MOVES) * n_phases + phase
+
+
+def make_learner(cfg: SessionConfig, rng: np.random.Generator) -> GPOMDP:
+    """The GPOMDP learner of condition 4: one Gaussian per task axis on the envelopes.
+
+    Its trace discount is ``cfg.beta`` per *decision* (appendix B discounts per step of the
+    algorithm; 0.99 at 0.1-s decisions is a 10-s memory) unless ``cfg.beta_per == "tick"``.
+    A per-tick 0.99 (0.82 per decision, 0.5 s) credits an action only with the next half
+    second of reward, shorter than the person-robot loop's response, and the estimate was
+    measured biased, once with the wrong sign (docs/cooperative_holding.md, "Why the
+    learner learns little"; tests/models/test_gpomdp.py shows the mechanism).
+    """
+    nc, na = cfg.n_channels, len(cfg.axes)
+    W0 = None
+    if cfg.policy_w0 is not None:
+        s0 = cfg.sigma0 if cfg.sigma0 is not None else 0.5 * cfg.sigma_scale
+        p_s = s0 / cfg.sigma_scale
+        W0 = np.zeros((na, nc + 1))
+        W0[:, :-1] = np.asarray(cfg.policy_w0, dtype=np.float64)
+        W0[:, -1] = np.log(p_s / (1.0 - p_s))
+    return GPOMDP(
+        nc,
+        na,
+        alpha_p=cfg.alpha_p,
+        beta=cfg.beta if cfg.beta_per == "decision" else cfg.beta**cfg.policy_ticks,
+        sigma_scale=cfg.sigma_scale,
+        sigma0=cfg.sigma0,
+        W0=W0,
+        n_baselines=n_baselines(cfg),
+        seed=rng,
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -625,26 +661,7 @@ def run_session(
     motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, nc))
     learner = None
     if condition == "drift+gpomdp":
-        W0 = None
-        if cfg.policy_w0 is not None:
-            p_s = (cfg.sigma0 if cfg.sigma0 is not None else 0.5 * cfg.sigma_scale) / (
-                cfg.sigma_scale
-            )
-            W0 = np.zeros((na, nc + 1))
-            W0[:, :-1] = np.asarray(cfg.policy_w0, dtype=np.float64)
-            W0[:, -1] = np.log(p_s / (1.0 - p_s))
-        learner = GPOMDP(
-            nc,
-            na,
-            alpha_p=cfg.alpha_p,
-            # beta is per 200 Hz tick (the sEMG rate): its 0.5 s memory is kept per decision
-            beta=cfg.beta**cfg.policy_ticks,
-            sigma_scale=cfg.sigma_scale,
-            sigma0=cfg.sigma0,
-            W0=W0,
-            n_baselines=n_baselines(cfg),
-            seed=trial_rng(seed, trial, 3),
-        )
+        learner = make_learner(cfg, trial_rng(seed, trial, 3))
     env_stream = cal.envelope_stream()
     est = StreamingEstimator(cal.estimator, n_channels=emg.carrier.shape[1])
     b_act, a_act = mus.filter_coeffs()

@@ -175,3 +175,36 @@ def test_quick_3d_drift_is_worse_than_the_fixed_estimator(quick3d):
     comp = res["comparison"]["rms_error_m"]
     # condition 3 worse than 2: paired log ratio of the reaching error, 95 % interval above 0
     assert comp["log_drift_over_fixed"]["lo"] > 0.0, comp
+
+
+def test_session_learner_discounts_its_trace_per_decision_as_appendix_b():
+    """Appendix B discounts the trace per step of the algorithm (a decision); the first study
+    took 0.99 per 5-ms tick, which measured a biased gradient (docs, tests/models)."""
+    from experiments.coop.sim import make_learner
+
+    rng = np.random.default_rng(0)
+    assert make_learner(SessionConfig(), rng).beta == pytest.approx(0.99)
+    tick = SessionConfig(beta_per="tick")
+    assert make_learner(tick, rng).beta == pytest.approx(0.99**tick.policy_ticks)
+    w0 = ((0.5, -1.0, 2.0, 0.0),)
+    g = make_learner(SessionConfig(policy_w0=w0, sigma0=0.01), rng)
+    np.testing.assert_allclose(g.mean_weights, w0)
+    np.testing.assert_allclose(g.sigma, [0.01])
+    with pytest.raises(ValueError, match="policy_w0"):
+        SessionConfig(policy_w0=((1.0, 2.0),))
+    with pytest.raises(ValueError, match="beta_per"):
+        SessionConfig(beta_per="second")
+
+
+def test_move_baselines_cover_every_phase_of_every_move_once_per_cycle():
+    from experiments.coop.sim import FS, baseline_index, n_baselines
+
+    cfg = SessionConfig(baseline="move", n_segments=8)
+    seg = int(round(cfg.segment_s * FS))
+    ticks = np.arange(0, 4 * seg, cfg.policy_ticks)
+    idx = [baseline_index(cfg, int(k)) for k in ticks]
+    assert sorted(idx) == list(range(n_baselines(cfg)))  # 4 moves x 20 phases, each once
+    # the next cycle repeats them; "phase" ignores the move
+    assert [baseline_index(cfg, int(k) + 4 * seg) for k in ticks] == idx
+    ph = SessionConfig(baseline="phase")
+    assert [baseline_index(ph, int(k)) for k in ticks] == [i % 20 for i in range(80)]

@@ -109,3 +109,41 @@ def test_bad_beta_and_state_raise():
         g.act(np.ones(4))
     with pytest.raises(ValueError, match="act"):
         GPOMDP(2, 1, alpha_p=1e-3).update(1.0)
+
+
+def _delayed_toy(beta, n, rng, lag=10, g_now=1.0, g_late=-2.0, sigma=0.5):
+    """Constant state s = 1, a_t ~ N(w, sigma) with w = 0, reward r_t = g_now a_t +
+    g_late a_{t-lag} + noise: an action that pays now and costs more ``lag`` steps later (the
+    robot hurrying towards the target, then the person's correction). Returns the GPOMDP
+    estimates (r - b) D of the mean weight, per step."""
+    W = np.array([[0.0, np.log(sigma / (1.0 - sigma))]])
+    s = np.ones(1)
+    a_hist = np.zeros(lag + 1)
+    D = np.zeros_like(W)
+    b = 0.0
+    est = np.zeros(n)
+    for t in range(1, n + 1):
+        mu, sig = policy_mean_std(W, s)
+        a = mu + sig * rng.standard_normal(1)
+        a_hist = np.roll(a_hist, 1)
+        a_hist[0] = a[0]
+        r = g_now * a_hist[0] + g_late * a_hist[lag] + 0.1 * rng.standard_normal()
+        D = trace_update(D, log_likelihood_grad(W, s, a), beta)
+        b = b + (r - b) / t
+        est[t - 1] = (r - b) * D[0, 0]
+    return est
+
+
+@pytest.mark.parametrize("beta", [0.99**20, 0.99])
+def test_trace_credits_delayed_reward_by_beta_to_the_lag(beta):
+    # The average reward's gradient in w is g_now + g_late = -1; GPOMDP's expectation is
+    # sum_k beta^k g_k = g_now + beta^lag g_late (closed form: E[r_t e_{t-k}] = g_k).
+    # A trace of 0.99 per 5-ms tick (0.82 per 0.1-s decision, the first study's reading)
+    # gives +0.73: the wrong sign; 0.99 per decision (appendix B's step) gives -0.81.
+    est = _delayed_toy(beta, 40_000, np.random.default_rng(5))[500:]
+    expect = 1.0 + beta**10 * -2.0
+    batches = est[: (len(est) // 100) * 100].reshape(100, -1).mean(axis=1)
+    se = batches.std(ddof=1) / np.sqrt(100)
+    assert abs(est.mean() - expect) < 4.0 * se, (est.mean(), expect, se)
+    assert abs(expect) > 6.0 * se  # informative: the sign is resolved
+    assert np.sign(est.mean()) == (1.0 if beta < 0.9 else -1.0)
