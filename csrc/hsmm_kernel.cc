@@ -765,6 +765,65 @@ static PyObject* OnlineReset(PyObject*, PyObject* const* args, Py_ssize_t nargs)
   Py_RETURN_NONE;
 }
 
+// The state between ticks as one float64 vector (rings, their offsets, counts and lazy scales,
+// the chunk scales, the start weights), for pickling: online_save(state) -> bytes,
+// online_load(state, bytes).
+namespace {
+int64_t OnlineSize(const Online* on) { return 3 * on->K * on->Dm + 4 * on->K; }
+}  // namespace
+
+static PyObject* OnlineSave(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  Online* on = nargs == 1 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_save(state)");
+    return nullptr;
+  }
+  const int64_t K = on->K;
+  std::vector<double> v(OnlineSize(on));
+  double* p = v.data();
+  p = std::copy(on->rbuf.begin(), on->rbuf.end(), p);
+  p = std::copy(on->V.begin(), on->V.end(), p);
+  p = std::copy(on->work.begin(), on->work.begin() + K, p);
+  for (int64_t i = 0; i < K; ++i) {
+    *p++ = static_cast<double>(on->rings[i].pos);
+    *p++ = static_cast<double>(on->rings[i].n);
+    *p++ = on->rings[i].W;
+  }
+  return PyBytes_FromStringAndSize(reinterpret_cast<const char*>(v.data()),
+                                   static_cast<Py_ssize_t>(v.size() * sizeof(double)));
+}
+
+static PyObject* OnlineLoad(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  Online* on = nargs == 2 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_load(state, data)");
+    return nullptr;
+  }
+  Py_buffer vb;
+  if (PyObject_GetBuffer(args[1], &vb, PyBUF_C_CONTIGUOUS) < 0) return nullptr;
+  const int64_t K = on->K, n = OnlineSize(on);
+  if (vb.len != static_cast<Py_ssize_t>(n * sizeof(double))) {
+    PyBuffer_Release(&vb);
+    PyErr_SetString(PyExc_ValueError, "online_load: the saved state is for another model");
+    return nullptr;
+  }
+  const double* p = static_cast<const double*>(vb.buf);
+  std::copy(p, p + on->rbuf.size(), on->rbuf.begin());
+  p += on->rbuf.size();
+  std::copy(p, p + on->V.size(), on->V.begin());
+  p += on->V.size();
+  std::copy(p, p + K, on->work.begin());
+  p += K;
+  for (int64_t i = 0; i < K; ++i) {
+    on->rings[i].buf = on->rbuf.data() + i * 2 * on->Dm;
+    on->rings[i].pos = static_cast<int64_t>(*p++);
+    on->rings[i].n = static_cast<int64_t>(*p++);
+    on->rings[i].W = *p++;
+  }
+  PyBuffer_Release(&vb);
+  Py_RETURN_NONE;
+}
+
 // online_step(state, lb (K), h (K, written)) -> log p(z_t | z_{1:t-1}); h is the filtered
 // occupancy normalised to sum 1, or all 0 (and the result -inf) when no state explains z_t.
 static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
@@ -821,6 +880,10 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_reset(state): start a new sequence"},
     {"online_step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineStep)),
      METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
+    {"online_save", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineSave)),
+     METH_FASTCALL, "online_save(state) -> bytes (for pickling)"},
+    {"online_load", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineLoad)),
+     METH_FASTCALL, "online_load(state, bytes): restore what online_save returned"},
     {nullptr, nullptr, 0, nullptr}};
 
 static struct PyModuleDef kModule = {PyModuleDef_HEAD_INIT, "_hsmm_kernel",

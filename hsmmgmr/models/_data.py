@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 
 from hsmmgmr.models import _hsmm_ops as ops
 
-__all__ = ["bucket", "check_demos", "check_inputs", "pad", "padded_len"]
+__all__ = ["bucket", "check_demos", "check_inputs", "filter_len", "pad", "padded_len"]
 
 
 def bucket(T: int) -> int:
@@ -102,6 +102,17 @@ def padded_len(T: int, d_max: int) -> int:
     """Length the kernels run on for a sequence of T samples: a multiple of the block."""
     B = ops.block_size(d_max)
     return int(math.ceil(bucket(T) / B) * B)
+
+
+def filter_len(T: int, d_max: int) -> int:
+    """Length the filtering kernels (``HSMM.forward``, ``end_state_probabilities``) run a
+    sequence of T samples on: the next power of two up to 8192 samples, then
+    :func:`padded_len`. Reproductions and demonstrations of different lengths then share one
+    compiled kernel (~0.5 s of compile time each); the padded rows cost microseconds."""
+    B = ops.block_size(d_max)
+    if T <= 8192:
+        return int(math.ceil(max(2 ** math.ceil(math.log2(max(T, 1))), B) / B) * B)
+    return padded_len(T, d_max)
 
 
 def pad(demos: Sequence[np.ndarray], d_max: int) -> tuple[np.ndarray, np.ndarray]:

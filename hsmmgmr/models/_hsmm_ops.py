@@ -92,6 +92,9 @@ def _check_backend(backend: str) -> None:
 # --------------------------------------------------------------------------------------------
 # Durations and emissions
 # --------------------------------------------------------------------------------------------
+# jitted although the kernels call it inside their own jit: called eagerly (HSMM.tables, the
+# online filter) each of its ~20 primitives would be compiled on its own (~1.5 s per shape)
+@partial(jax.jit, static_argnames=("d_max",))
 def make_tables(params: HSMMParams, d_max: int) -> HSMMTables:
     """Chain and duration tables (pmf, hazard, continuation) used by the recursions."""
     p = jnp.exp(duration_log_pmf(params.dur_mean, params.dur_var, d_max))
@@ -603,13 +606,14 @@ def end_state_prob(
     return a / jnp.sum(a)
 
 
+@jax.jit  # one compile instead of one per primitive when called eagerly (HSMM.fit's start)
 def floor_covariances(covs: Array, floor: Array) -> Array:
     """Raise covariances (K, D, D) to ``Sigma >= diag(floor)`` (Loewner order), floor (D,) > 0.
 
     In the floor-scaled coordinates ``u = x / sqrt(floor)`` every eigenvalue below 1 is raised
     to 1 and the others are kept: directions that are already wider than the floor do not move,
     and no direction (whatever its orientation) has a variance below the floor. Scale-free
-    across columns of different units (rad, rad/s, Nm/rad). Works on numpy or jax arrays.
+    across columns of different units (rad, rad/s, Nm/rad). Takes numpy or jax arrays.
     """
     s = jnp.sqrt(floor)
     C = covs / (s[:, None] * s[None, :])

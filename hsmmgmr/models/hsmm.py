@@ -356,7 +356,7 @@ class HSMM:
     def _filter_args(self, x: ArrayLike, dims: np.ndarray) -> tuple[list, int]:
         """Arguments of the filtering kernels (chain, durations, marginal on dims, padded x)."""
         x = self._inputs(x, dims)
-        X = np.zeros((_data.padded_len(x.shape[0], self.max_duration_), dims.size))
+        X = np.zeros((_data.filter_len(x.shape[0], self.max_duration_), dims.size))
         X[: x.shape[0]] = x
         p = self.params_
         chain = (p.init, p.trans, p.dur_mean, p.dur_var, *self._marginal(dims), X)

@@ -73,22 +73,46 @@ class ForwardRecursion:
 
     def __init__(self, tables: HSMMTables, backend: str = "auto") -> None:
         self.backend = ops.resolve_backend(backend)
+        self._tables = HSMMTables(*(np.ascontiguousarray(a, dtype=np.float64) for a in tables))
+        self._build()
+        self.reset()
+
+    def _build(self) -> None:
+        tables = self._tables
         Dm, K = tables.pmf.shape
         self._K = K
         if self.backend == "ffi":
             self._kernel = _ffi.kernel()
             self._state = self._kernel.online_new(
-                K,
-                Dm,
-                *(
-                    np.ascontiguousarray(a, dtype=np.float64)
-                    for a in (tables.init, tables.trans, tables.hazard, tables.cont)
-                ),
+                K, Dm, tables.init, tables.trans, tables.hazard, tables.cont
             )
         else:
             with x64():
                 self._tab = HSMMTables(*(jnp.asarray(a, dtype=jnp.float64) for a in tables))
-        self.reset()
+
+    # pickling (a policy sent to a worker process) keeps the position in the sequence: the
+    # compiled state is saved as bytes, the JAX carry as numpy arrays
+    def __getstate__(self) -> dict:
+        if self.backend == "ffi":
+            saved = self._kernel.online_save(self._state)
+        else:
+            saved = tuple(np.asarray(c) for c in self._carry)
+        return {"backend": self.backend, "tables": self._tables, "saved": saved}
+
+    def __setstate__(self, d: dict) -> None:
+        self.backend = d["backend"]
+        if self.backend == "ffi" and not _ffi.available():
+            raise RuntimeError(
+                "this online filter was pickled with the compiled HSMM kernel, which is not "
+                f"available here: {_ffi.reason()}"
+            )
+        self._tables = d["tables"]
+        self._build()
+        if self.backend == "ffi":
+            self._kernel.online_load(self._state, d["saved"])
+        else:
+            with x64():
+                self._carry = tuple(jnp.asarray(c) for c in d["saved"])
 
     def reset(self) -> None:
         """Start a new sequence."""

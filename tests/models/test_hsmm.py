@@ -232,3 +232,29 @@ def test_filter_step_equals_forward_whole_trajectory(backend):
     assert np.max(np.abs(hs2 - h)) < 1e-12
     # log_norm_ accumulates log p(x_{1:t}) of the filter
     assert np.isfinite(f.log_norm_)
+
+
+@pytest.mark.parametrize("backend", _BACKENDS)
+def test_filter_pickled_mid_sequence_continues_exactly(backend):
+    """A filter pickled after 150 ticks (a policy sent to a worker process) continues the
+    sequence bit for bit; unpickled twice, the copies are independent."""
+    import pickle
+
+    rng = np.random.default_rng(9)
+    K, D, d_max = 4, 3, 40
+    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
+    par = HSMMParams(pi, A, rng.uniform(10, 30, K), rng.uniform(4, 30, K), 2 * means, covs)
+    m = HSMM.from_params(par, d_max)
+    m.backend = backend
+    x = m.sample(1, rng=1, length=300)[0][0]
+    f = m.filter([0, 2])
+    for xt in x[:150]:
+        f.step(xt)
+    blob = pickle.dumps(f)
+    g, g2 = pickle.loads(blob), pickle.loads(blob)
+    assert g.t == 150 and g.log_norm_ == f.log_norm_
+    rest_f = np.array([f.step(xt) for xt in x[150:]])
+    rest_g = np.array([g.step(xt) for xt in x[150:]])
+    np.testing.assert_array_equal(rest_g, rest_f)
+    assert g.log_norm_ == f.log_norm_
+    np.testing.assert_array_equal(g2.step(x[150]), rest_f[0])  # untouched by g's steps
