@@ -1,4 +1,5 @@
-"""Build of the optional compiled HSMM kernel (``csrc/hsmm_kernel.cc``: XLA FFI custom calls).
+"""Build of the optional compiled kernels: the HSMM recursions (``csrc/hsmm_kernel.cc``: XLA FFI
+custom calls and the online step) and dynamic time warping (``csrc/dtw.cc``, plain CPython).
 
 Everything else about the package is declared in pyproject.toml. The kernel is one C++17 file
 with no dependency but the XLA FFI headers, which ship with jaxlib (``jax.ffi.include_dir()``;
@@ -21,6 +22,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 EXT_NAME = "hsmmgmr.models._hsmm_kernel"
+DTW_NAME = "hsmmgmr._dtw"
 
 
 def _warn(msg: str) -> None:
@@ -50,7 +52,8 @@ class OptionalBuildExt(build_ext):
             if unix:
                 # -fopenmp-simd: vectorised reductions from `omp simd` without the OpenMP
                 # runtime; hidden visibility: only PyInit is exported
-                ext.extra_compile_args = ["-std=c++17", "-O3", "-fopenmp-simd"]
+                # -ffp-contract=off: no fused multiply-add, the operations round as numpy's
+                ext.extra_compile_args = ["-std=c++17", "-O3", "-fopenmp-simd", "-ffp-contract=off"]
                 ext.extra_compile_args += ["-fvisibility=hidden", "-Wno-attributes", "-g0"]
                 # jaxlib's headers as system headers: their warnings are not ours
                 for inc in ext.include_dirs:
@@ -70,18 +73,28 @@ class OptionalBuildExt(build_ext):
         try:
             super().build_extension(ext)
         except Exception as exc:  # noqa: BLE001
-            _warn(f"compiling {ext.name} failed ({type(exc).__name__}: {exc})")
+            if ext.name == DTW_NAME:
+                print(
+                    f"hsmmgmr: compiling {ext.name} failed ({type(exc).__name__}: {exc}); "
+                    "hsmmgmr.metrics will use its numpy DTW",
+                    file=sys.stderr,
+                )
+            else:
+                _warn(f"compiling {ext.name} failed ({type(exc).__name__}: {exc})")
 
 
 def _extensions() -> list[Extension]:
     if os.environ.get("HSMMGMR_NO_EXTENSION", "") not in ("", "0"):
         _warn("HSMMGMR_NO_EXTENSION is set, the compiled HSMM kernel is not built")
         return []
+    # dynamic time warping of hsmmgmr.metrics (plain CPython, no dependency); numpy fallback
+    dtw = Extension(DTW_NAME, sources=["csrc/dtw.cc"], language="c++", optional=True)
     inc, version = _jaxlib_include()
     if inc is None:
         _warn("jaxlib's XLA FFI headers were not found at build time")
-        return []
+        return [dtw]
     return [
+        dtw,
         Extension(
             EXT_NAME,
             sources=["csrc/hsmm_kernel.cc"],
@@ -89,7 +102,7 @@ def _extensions() -> list[Extension]:
             define_macros=[("HSMMGMR_JAXLIB_VERSION", f'"{version}"')],
             language="c++",
             optional=True,
-        )
+        ),
     ]
 
 

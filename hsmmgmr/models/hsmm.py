@@ -360,7 +360,9 @@ class HSMM:
         X[: x.shape[0]] = x
         p = self.params_
         chain = (p.init, p.trans, p.dur_mean, p.dur_var, *self._marginal(dims), X)
-        return [jnp.asarray(v) for v in chain], x.shape[0]
+        # numpy float64 straight into the jitted kernels: their C++ dispatch transfers them
+        # faster than one jnp.asarray per array
+        return [np.asarray(v, dtype=np.float64) for v in chain], x.shape[0]
 
     def forward(self, x: ArrayLike, dims: ArrayLike) -> np.ndarray:
         """Filtered state probabilities ``h_t(i) = P(s_t = i | x_1..x_t)`` from the columns
@@ -382,7 +384,7 @@ class HSMM:
         with x64():
             args, T = self._filter_args(x, dims)
             h = ops.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
-            h = np.array(h[:T], dtype=np.float64)
+            h = np.array(np.asarray(h)[:T], dtype=np.float64)  # slice in numpy: no eager JAX op
         bad = ~np.isfinite(h).all(axis=1)
         if bad.any():
             row = int(np.flatnonzero(bad)[0])

@@ -157,10 +157,15 @@ def test_dtw_path_is_optimal_against_naive_dp(seed):
     assert cost == pytest.approx(_naive_dtw_cost(a, b), rel=1e-12)
 
 
-def test_dtw_paths_batch_equals_one_pair_at_a_time():
+@pytest.mark.parametrize("impl", ["installed", "numpy"])
+def test_dtw_paths_batch_equals_one_pair_at_a_time(impl, monkeypatch):
     """The batched pass pads the shorter sequences; every path is that of its own pair, also
-    with ties (values on a coarse grid) and with a one-sample sequence."""
+    with ties (values on a coarse grid) and with a one-sample sequence; on the numpy fallback
+    as on whatever is installed."""
     from experiments.common import dtw_path, dtw_paths
+
+    if impl == "numpy":
+        monkeypatch.setattr("hsmmgmr.metrics._dtw", None)
 
     rng = np.random.default_rng(7)
     a = np.round(rng.normal(size=(40, 3)).cumsum(0), 0)
@@ -172,6 +177,30 @@ def test_dtw_paths_batch_equals_one_pair_at_a_time():
         assert cost == pytest.approx(_naive_dtw_cost(a, b), rel=1e-12)
     with pytest.raises(ValueError, match=r"b\[1\]"):
         dtw_paths(a, [bs[0], bs[1][:, :2]])
+
+
+@pytest.mark.skipif(
+    __import__("hsmmgmr.metrics", fromlist=["backend"]).backend() != "compiled",
+    reason="the compiled DTW (hsmmgmr._dtw) is not built",
+)
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_dtw_equals_the_numpy_one(seed):
+    """Same paths, ties included (coarse grid values), 1 to 7 channels, lengths 1 to 90."""
+    from hsmmgmr import metrics
+
+    rng = np.random.default_rng(seed)
+    C = int(rng.integers(1, 8))
+    digits = 0 if seed % 2 else 12
+    a = np.round(rng.normal(size=(int(rng.integers(1, 90)), C)).cumsum(0), digits)
+    bs = [
+        np.round(rng.normal(size=(int(rng.integers(1, 90)), C)).cumsum(0), digits) for _ in range(3)
+    ]
+    got = metrics.dtw_paths(a, bs)
+    ref = metrics._dtw_paths_numpy(a, bs)
+    for (ia, ib), (ja, jb) in zip(got, ref, strict=True):
+        assert ia.dtype == np.int64
+        np.testing.assert_array_equal(ia, ja)
+        np.testing.assert_array_equal(ib, jb)
 
 
 def test_dtw_rmse_removes_pure_timing_differences():
