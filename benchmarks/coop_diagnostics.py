@@ -1,7 +1,10 @@
 """Why the cooperative-holding learner (condition 4) learns so little: numbers, not tests.
 
     python -m benchmarks.coop_diagnostics [--task 1d|3d] [--seed 1] [--trials 6]
-        [--segments N] [--alpha-p A] [--sigma0 S]
+        [--segments N] [--alpha-p A] [--sigma0 S] [--baseline B] [--beta B]
+    python -m benchmarks.coop_diagnostics --bias-trial 4 [--seed 1]
+    python -m benchmarks.coop_diagnostics --sweep-seeds 0 2 --alphas 1e-3 3e-3
+        [--baselines phase move] [--betas 0.818 0.99]
 
 Per trial of the study (same person, calibration, drift and noise as the study's trial):
 
@@ -17,6 +20,9 @@ Per trial of the study (same person, calibration, drift and noise as the study's
    over segments), the cosine of the accumulated update and of the mean direction with
    ``W_ceiling - W_0``, the reward's scale (std per decision of ``r`` and of ``r - b``, and of
    its three terms), the spread ``sigma``'s path, and the distance travelled ``|dW| / |W_c|``.
+
+3. ``--bias-trial``: :func:`bias_check` (finite-difference gradient against GPOMDP's).
+4. ``--sweep-seeds``: :func:`sweep` (condition 4 over alpha_p x baseline x beta).
 
 Prints numbers only; nothing here is asserted. docs/cooperative_holding.md quotes the output.
 """
@@ -168,7 +174,7 @@ def sweep(task: str, seeds: list[int], trials: int, nseg: int, alphas, baselines
             for a in alphas:
                 for b in baselines:
                     for bt in betas:
-                        cfg = replace(base, alpha_p=a, baseline=b, beta=bt)
+                        cfg = replace(base, alpha_p=a, baseline=b, beta=bt, beta_per="decision")
                         jobs_l.append(("drift+gpomdp", i, seed, cfg, (seed, a, b, bt)))
     res: dict = {}
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
@@ -199,6 +205,43 @@ def sweep(task: str, seeds: list[int], trials: int, nseg: int, alphas, baselines
                     )
 
 
+def bias_check(task: str, seed: int, trial: int, nseg: int, h: float = 0.3) -> None:
+    """At W = 0: the finite-difference gradient of the mean reward per tick (frozen policies
+    W = +-h e_j, sigma0 1e-3, common random numbers) beside the GPOMDP direction (r - b) D
+    of a session whose learner does not move (alpha_p 1e-12, sigma 0.5), per segment, for
+    the two trace discounts and the two baselines; the cosine between them."""
+    cfg = SessionConfig.for_task(task, n_segments=nseg)
+    na, nc = len(cfg.axes), cfg.n_channels
+    n_ev = (nseg - 1) * cfg.segment_s * sim.FS
+    fd = np.zeros((na, nc))
+    for idx in np.ndindex(na, nc):
+        J = []
+        for sgn in (1.0, -1.0):
+            W = np.zeros((na, nc))
+            W[idx] = sgn * h
+            c = replace(cfg, policy_w0=tuple(map(tuple, W)), learn=False, sigma0=1e-3)
+            J.append(run_session("drift+gpomdp", trial, seed, c)["reward_total"] / n_ev)
+        fd[idx] = (J[0] - J[1]) / (2 * h)
+    print(f"bias check: task {task}, seed {seed}, trial {trial}, {nseg} segments")
+    print(f"  finite-difference dJ/dw (reward per tick per weight) {np.round(fd.ravel(), 3)}")
+    per_seg = int(round(cfg.segment_s * sim.FS)) // cfg.policy_ticks
+    for beta in (0.99**cfg.policy_ticks, 0.99):
+        for base in ("phase", "move"):
+            _HIST.clear()
+            c = replace(cfg, alpha_p=1e-12, beta=beta, beta_per="decision", baseline=base)
+            run_session("drift+gpomdp", trial, seed, c)
+            g = np.array([(x[0] - x[1]) * x[2][:, :-1] for x in _HIST]).reshape(len(_HIST), -1)
+            ns = len(g) // per_seg
+            G = g[: ns * per_seg].reshape(ns, per_seg, -1).sum(axis=1)[1:]
+            m, se = G.mean(axis=0), G.std(axis=0, ddof=1) / np.sqrt(len(G))
+            cos = float(m @ fd.ravel() / (np.linalg.norm(m) * np.linalg.norm(fd) + 1e-300))
+            print(
+                f"  beta {beta:.3f}/decision, {base:>5} baseline: GPOMDP per segment "
+                f"{np.round(m, 2)} (s.e. {np.round(se, 2)}); expected ~{per_seg} x FD "
+                f"{np.round(per_seg * fd.ravel(), 2)}; cos with FD {cos:+.2f}"
+            )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.coop_diagnostics")
     ap.add_argument("--task", choices=("1d", "3d"), default="1d")
@@ -218,13 +261,22 @@ def main(argv=None) -> int:
     ap.add_argument("--alphas", type=float, nargs="*", default=None)
     ap.add_argument("--baselines", nargs="*", default=["phase", "move"])
     ap.add_argument(
-        "--betas", type=float, nargs="*", default=[0.99], help="trace discount per decision"
+        "--betas",
+        type=float,
+        nargs="*",
+        default=[0.99**20, 0.99],
+        help="trace discounts per decision (0.99**20: the study's 0.99 per tick)",
     )
     ap.add_argument("--baseline", default=None, help="single-run diagnostics: the baseline")
     ap.add_argument("--beta", type=float, default=None, help="single-run: beta per decision")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--bias-trial", type=int, default=None, help="run the bias check")
     args = ap.parse_args(argv)
     nseg = args.segments or (14 if args.task == "1d" else 12)
+    if args.bias_trial is not None:
+        sim.GPOMDP = _Recorder
+        bias_check(args.task, args.seed, args.bias_trial, nseg)
+        return 0
     if args.sweep_seeds:
         alphas = args.alphas or [SessionConfig.for_task(args.task).alpha_p]
         t0 = time.perf_counter()
@@ -246,7 +298,7 @@ def main(argv=None) -> int:
     if args.baseline is not None:
         cfg = replace(cfg, baseline=args.baseline)
     if args.beta is not None:
-        cfg = replace(cfg, beta=args.beta)
+        cfg = replace(cfg, beta=args.beta, beta_per="decision")
     sim.GPOMDP = _Recorder  # record the learner's updates in this process
     print(
         f"task {args.task}, seed {args.seed}, {nseg} segments, alpha_p {cfg.alpha_p:g}; "

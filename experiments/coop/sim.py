@@ -106,10 +106,10 @@ class SessionConfig:
     #: "phase": one baseline per decision index within a segment; "move": one per decision
     #: index and move of the task's 4-move cycle; "running": appendix B's single mean
     baseline: str = "phase"
-    #: trace discount per learner decision (appendix B's step t; seed: 0.99). "tick": per
-    #: 200 Hz tick instead (beta ** policy_ticks per decision, the first study's reading)
+    #: trace discount (seed: 0.99), per 200 Hz tick ("tick": beta ** policy_ticks = 0.82 per
+    #: decision, a 0.5-s memory) or per decision ("decision": appendix B's step, 10 s)
     beta: float = 0.99
-    beta_per: str = "decision"
+    beta_per: str = "tick"
     sigma_scale: float = 1.0
     #: initial spread of the policy, N (None: sigma_scale / 2, the seed's w_i9 = 0)
     sigma0: float | None = None
@@ -233,12 +233,14 @@ def baseline_index(cfg: SessionConfig, k: int) -> int:
 def make_learner(cfg: SessionConfig, rng: np.random.Generator) -> GPOMDP:
     """The GPOMDP learner of condition 4: one Gaussian per task axis on the envelopes.
 
-    Its trace discount is ``cfg.beta`` per *decision* (appendix B discounts per step of the
-    algorithm; 0.99 at 0.1-s decisions is a 10-s memory) unless ``cfg.beta_per == "tick"``.
-    A per-tick 0.99 (0.82 per decision, 0.5 s) credits an action only with the next half
-    second of reward, shorter than the person-robot loop's response, and the estimate was
-    measured biased, once with the wrong sign (docs/cooperative_holding.md, "Why the
-    learner learns little"; tests/models/test_gpomdp.py shows the mechanism).
+    The trace discount is ``cfg.beta`` per 200 Hz tick (``beta_per="tick"``, the study's
+    default: 0.82 per 0.1-s decision, a 0.5-s memory) or per decision (``"decision"``:
+    appendix B's step, 0.99 = a 10-s memory). The per-tick trace credits an action only with
+    the next half second of reward, shorter than the person-robot loop's response: its
+    estimate is biased (measured once with the wrong sign); the per-decision trace is
+    unbiased there but several times noisier, and neither learns measurably within a
+    session (docs/cooperative_holding.md, "Why the learner learns little";
+    tests/models/test_gpomdp.py shows the mechanism on a toy problem).
     """
     nc, na = cfg.n_channels, len(cfg.axes)
     W0 = None

@@ -177,15 +177,15 @@ def test_quick_3d_drift_is_worse_than_the_fixed_estimator(quick3d):
     assert comp["log_drift_over_fixed"]["lo"] > 0.0, comp
 
 
-def test_session_learner_discounts_its_trace_per_decision_as_appendix_b():
-    """Appendix B discounts the trace per step of the algorithm (a decision); the first study
-    took 0.99 per 5-ms tick, which measured a biased gradient (docs, tests/models)."""
+def test_session_learner_trace_discount_per_tick_or_per_decision():
+    """The study's default takes beta = 0.99 per 5-ms tick (0.82 per 0.1-s decision);
+    ``beta_per="decision"`` is appendix B's step (docs: both measured)."""
     from experiments.coop.sim import make_learner
 
     rng = np.random.default_rng(0)
-    assert make_learner(SessionConfig(), rng).beta == pytest.approx(0.99)
-    tick = SessionConfig(beta_per="tick")
-    assert make_learner(tick, rng).beta == pytest.approx(0.99**tick.policy_ticks)
+    cfg = SessionConfig()
+    assert make_learner(cfg, rng).beta == pytest.approx(0.99**cfg.policy_ticks)
+    assert make_learner(SessionConfig(beta_per="decision"), rng).beta == pytest.approx(0.99)
     w0 = ((0.5, -1.0, 2.0, 0.0),)
     g = make_learner(SessionConfig(policy_w0=w0, sigma0=0.01), rng)
     np.testing.assert_allclose(g.mean_weights, w0)

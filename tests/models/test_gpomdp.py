@@ -138,7 +138,7 @@ def _delayed_toy(beta, n, rng, lag=10, g_now=1.0, g_late=-2.0, sigma=0.5):
 def test_trace_credits_delayed_reward_by_beta_to_the_lag(beta):
     # The average reward's gradient in w is g_now + g_late = -1; GPOMDP's expectation is
     # sum_k beta^k g_k = g_now + beta^lag g_late (closed form: E[r_t e_{t-k}] = g_k).
-    # A trace of 0.99 per 5-ms tick (0.82 per 0.1-s decision, the first study's reading)
+    # A trace of 0.99 per 5-ms tick (0.82 per 0.1-s decision, the study's default)
     # gives +0.73: the wrong sign; 0.99 per decision (appendix B's step) gives -0.81.
     est = _delayed_toy(beta, 40_000, np.random.default_rng(5))[500:]
     expect = 1.0 + beta**10 * -2.0
