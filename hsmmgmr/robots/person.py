@@ -43,6 +43,7 @@ one mixing angle per pair, as above.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -299,8 +300,13 @@ class MuscleSet:
         t = np.asarray(tau, dtype=np.float64)
         if self.pair_moments is None:
             return t
-        tm = np.asarray(self.tau_max, dtype=np.float64)
-        return (t @ np.linalg.pinv(self.moments()).T) * tm
+        return (t @ self._drive_map) * np.asarray(self.tau_max, dtype=np.float64)
+
+    @cached_property
+    def _drive_map(self) -> FloatArray:
+        # pinv(R diag(T))^T, (n_joints, n_pairs): constant, and the 200 Hz loop's largest
+        # single cost when recomputed per tick (the same numbers: computed once)
+        return np.linalg.pinv(self.moments()).T
 
     def excitation(self, tau: ArrayLike, extra_cocontraction: float = 0.0) -> FloatArray:
         """Excitations (..., n_muscles) for joint torques (..., n_joints) N m
