@@ -73,6 +73,16 @@ def fit_ceiling(res: dict, cfg: SessionConfig, minus: str = "f_est") -> tuple[np
     return W.T, float(explained)
 
 
+def common_mode(res: dict, cfg: SessionConfig, W_c: np.ndarray):
+    """Eigenvalues (ascending) and vectors of E[m m^T] over a session, and ``W_c``
+    projected on the top eigenvector."""
+    log = _cols(res)
+    m = np.column_stack([log[f"m{j}"] for j in range(cfg.n_channels)])[_ev(log, cfg)]
+    lam, V = np.linalg.eigh(m.T @ m / len(m))
+    top = V[:, -1:]
+    return lam, V, W_c @ top @ top.T
+
+
 def reward_terms(res: dict, cfg: SessionConfig) -> dict:
     """Std per decision of the reward and of its three terms (the log's per-tick reward,
     averaged over each decision as the learner sees it)."""
@@ -311,6 +321,12 @@ def main(argv=None) -> int:
         drift = run_session("drift", i, args.seed, cfg, keep_log=True)
         W_c, expl = fit_ceiling(drift, cfg)
         frozen = replace(cfg, policy_w0=tuple(map(tuple, W_c)), learn=False, sigma0=args.sigma0)
+        # conditioning: E[m m^T] (the mean weights' Fisher matrix times sigma^2) and how much
+        # of the ceiling lies along its top eigenvector (the common mode of the envelopes)
+        lam, V, W_top = common_mode(drift, cfg, W_c)
+        top = run_session(
+            "drift+gpomdp", i, args.seed, replace(frozen, policy_w0=tuple(map(tuple, W_top)))
+        )
         ceil = run_session("drift+gpomdp", i, args.seed, frozen, keep_log=True)
         if ceil["diverged"]:
             W_c2, ceil2 = W_c, ceil
@@ -371,6 +387,11 @@ def main(argv=None) -> int:
             f"of the squared f_est error"
         )
         print(f"  W_c = {np.array2string(W_c2, precision=2)} N")
+        print(
+            f"  E[m m^T] eigenvalues {np.array2string(lam[::-1], precision=4)} (condition "
+            f"{lam[-1] / lam[0]:.0f}); W_c along the top eigenvector alone recovers "
+            f"{(e['drift'] - top['rms_error_last_m']) / loss:+.2f} of the loss"
+        )
         print(
             "  reward std per decision: r {r:.3f}, Gaussian term {gauss:.3f}, acceleration "
             "term {acc:.3f}, EMG term {emg:.3f}; residual about phase means {res_phase:.3f}, about "
