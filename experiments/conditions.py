@@ -406,7 +406,7 @@ def _run_job(job: dict) -> dict:
     from hsmmgmr.robots.rollout import rollout
     from hsmmgmr.robots.scenes import make_scene
 
-    w = _WORKER
+    w = _WORKER[job["state"]]
     pol = w["policies"][job["policy"]]
     if hasattr(pol, "reset"):
         pol.reset()
@@ -427,7 +427,13 @@ def _run_job(job: dict) -> dict:
         st.update(pol.guards())
     st["motion_ended_at_s"] = getattr(pol, "ended_at_", None)
     st["diverged"] = bool(log.events.get("diverged", False))
-    return {"condition": job["condition"], "stats": st, "log": log if job["keep_log"] else None}
+    return {
+        "condition": job["condition"],
+        "state": job["state"],
+        "tag": job["tag"],
+        "stats": st,
+        "log": log if job["keep_log"] else None,
+    }
 
 
 def _policies(cfg: StudyConfig, skill, demos, ks, preset):
@@ -513,18 +519,20 @@ def _jobs_for_seed(cfg: StudyConfig, seed: int, task0, n_demos: int, q0s: dict) 
     return jobs
 
 
-def _run_jobs(jobs: list[dict], state: dict, n_jobs: int, tag: str, t_start: float) -> list:
+def _run_jobs(jobs: list[dict], states: dict, n_jobs: int, t_start: float) -> list:
     """Run the rollouts, in ``n_jobs`` spawned worker processes (1: in this process).
 
-    Returns the results in job order. On Ctrl-C the pending rollouts are cancelled, the
+    ``states``: each seed's worker state (policies, references, ...) by the jobs' ``"state"``
+    key. Returns the results in job order. On Ctrl-C the pending rollouts are cancelled, the
     running ones finish (a second Ctrl-C stops waiting for them), the workers are shut down
     and :class:`StudyInterrupted` carries the finished rollouts.
     """
-    blob = pickle.dumps(state)
+    blob = pickle.dumps(states)
     out = []
 
     def report(r, done):
         st = r["stats"]
+        tag = r["tag"]
         # trial indices as in results.json, the CSV tables and the figures (0-based)
         _log(
             f"[{tag}] trial {st['trial']:>2} {r['condition']:>8}: "
@@ -565,7 +573,7 @@ def _run_jobs(jobs: list[dict], state: dict, n_jobs: int, tag: str, t_start: flo
     except KeyboardInterrupt:
         pending = sum(f.cancel() for f in futures)
         _log(
-            f"[{tag}] interrupted: {pending} pending rollouts cancelled, waiting for the running "
+            f"interrupted: {pending} pending rollouts cancelled, waiting for the running "
             "ones (Ctrl-C again to stop waiting)"
         )
         try:
@@ -591,8 +599,9 @@ def _n_jobs(cfg: StudyConfig) -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
-    """Demonstrations, stiffness, training and every rollout of one seed."""
+def prepare_seed(cfg: StudyConfig, seed: int, out: Path) -> dict:
+    """Everything of one seed before its rollouts: demonstrations, stiffness, training, the
+    policies and the rollout jobs (picklable: a worker process can run it)."""
     from hsmmgmr.emg.stiffness import PRESETS
     from hsmmgmr.robots.model import panda_model
     from hsmmgmr.robots.panda import Panda
@@ -666,15 +675,29 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
         "duration": duration,
     }
     jobs = _jobs_for_seed(cfg, seed, task0, len(demos), q0s)
-    n_jobs = _n_jobs(cfg)
-    _log(f"[{tag}] {len(jobs)} rollouts of {duration:g} s in {n_jobs} process(es)")
-    tic = time.perf_counter()
-    try:
-        results = _run_jobs(jobs, state, n_jobs, tag, t_start)
-        interrupted = False
-    except StudyInterrupted as exc:
-        results, interrupted = exc.done, True
-    timings["trials_s"] = time.perf_counter() - tic
+    for j in jobs:
+        j["state"], j["tag"] = seed, tag
+    return {
+        "seed": seed,
+        "tag": tag,
+        "skill": skill,
+        "demos": demos,
+        "ks": ks,
+        "refs": refs,
+        "pols": pols,
+        "state": state,
+        "jobs": jobs,
+        "demo_stats": demo_stats,
+        "k_stiff": k_stiff,
+        "f_cap": f_cap,
+        "duration": duration,
+        "timings": timings,
+        "k_teacher_dev": k_teacher_dev,
+    }
+
+
+def finish_seed(prep: dict, results: list, interrupted: bool, trials_s: float) -> dict:
+    """One seed's summary from its :func:`prepare_seed` and its rollouts (in job order)."""
     per_cond: dict = {}
     examples = {}
     for r in results:
@@ -682,23 +705,82 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
         if r["log"] is not None:
             examples[r["condition"]] = r["log"]
     return {
-        "seed": seed,
-        "skill": skill,
-        "demos": demos,
-        "ks": ks,
-        "refs": refs,
-        "pols": pols,
+        "seed": prep["seed"],
+        "skill": prep["skill"],
+        "demos": prep["demos"],
+        "ks": prep["ks"],
+        "refs": prep["refs"],
+        "pols": prep["pols"],
         "per_cond": per_cond,
         "examples": examples,
-        "demo_stats": demo_stats,
-        "k_stiff": k_stiff,
-        "f_cap": f_cap,
-        "duration": duration,
-        "timings": timings,
-        "k_teacher_dev": k_teacher_dev,
-        "condition_1_stiffness": np.vstack(ks).mean(axis=0),
+        "demo_stats": prep["demo_stats"],
+        "k_stiff": prep["k_stiff"],
+        "f_cap": prep["f_cap"],
+        "duration": prep["duration"],
+        "timings": {**prep["timings"], "trials_s": trials_s},
+        "k_teacher_dev": prep["k_teacher_dev"],
+        "condition_1_stiffness": np.vstack(prep["ks"]).mean(axis=0),
         "interrupted": interrupted,
     }
+
+
+def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
+    """Demonstrations, stiffness, training and every rollout of one seed."""
+    prep = prepare_seed(cfg, seed, out)
+    n_jobs = _n_jobs(cfg)
+    _log(
+        f"[{prep['tag']}] {len(prep['jobs'])} rollouts of {prep['duration']:g} s in "
+        f"{n_jobs} process(es)"
+    )
+    tic = time.perf_counter()
+    try:
+        results = _run_jobs(prep["jobs"], {seed: prep["state"]}, n_jobs, t_start)
+        interrupted = False
+    except StudyInterrupted as exc:
+        results, interrupted = exc.done, True
+    return finish_seed(prep, results, interrupted, time.perf_counter() - tic)
+
+
+def run_seeds_parallel(cfg: StudyConfig, out: Path, t_start: float) -> list[dict]:
+    """Every seed with ``n_jobs`` >= 2 processes: the seeds' preparations (recording and
+    training) run side by side in worker processes, then all their rollouts share one pool.
+    The numbers are those of :func:`run_seed` one seed after the other (tested)."""
+    import multiprocessing as mp
+
+    n_jobs = _n_jobs(cfg)
+    ctx = mp.get_context("spawn")  # JAX is multithreaded: never fork it
+    _log(
+        f"[{cfg.task}] preparing seeds {list(cfg.seeds)} in {min(n_jobs, len(cfg.seeds))} processes"
+    )
+    # started with SIGINT ignored (see _run_jobs); on Ctrl-C the training processes are
+    # terminated at once rather than waited for
+    parent_handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        pool = ctx.Pool(min(n_jobs, len(cfg.seeds)))
+    finally:
+        signal.signal(signal.SIGINT, parent_handler)
+    try:
+        pending = [pool.apply_async(prepare_seed, (cfg, s, out)) for s in cfg.seeds]
+        preps = [r.get() for r in pending]
+    except BaseException:
+        pool.terminate()
+        raise
+    pool.close()
+    pool.join()
+    jobs = [j for p in preps for j in p["jobs"]]
+    _log(f"[{cfg.task}] {len(jobs)} rollouts of {preps[0]['duration']:g} s in {n_jobs} processes")
+    tic = time.perf_counter()
+    try:
+        results = _run_jobs(jobs, {p["seed"]: p["state"] for p in preps}, n_jobs, t_start)
+        interrupted = False
+    except StudyInterrupted as exc:
+        results, interrupted = exc.done, True
+    trials_s = time.perf_counter() - tic
+    out_seeds = []
+    for p in preps:
+        mine = [r for r in results if r["state"] == p["seed"]]
+        out_seeds.append(finish_seed(p, mine, interrupted and len(mine) < len(p["jobs"]), trials_s))
+    return out_seeds
 
 
 def _share_summary(trials: list, key: str) -> dict:
@@ -780,11 +862,15 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
     per_seed = []
     interrupted = False
     try:
-        for s in cfg.seeds:
-            per_seed.append(run_seed(cfg, s, out, t_start))
-            if per_seed[-1]["interrupted"]:
-                interrupted = True
-                break
+        if _n_jobs(cfg) >= 2 and len(cfg.seeds) >= 2:
+            per_seed = run_seeds_parallel(cfg, out, t_start)
+            interrupted = any(s["interrupted"] for s in per_seed)
+        else:
+            for s in cfg.seeds:
+                per_seed.append(run_seed(cfg, s, out, t_start))
+                if per_seed[-1]["interrupted"]:
+                    interrupted = True
+                    break
     except KeyboardInterrupt:
         # before or between the rollouts (recording, training): keep the seeds finished
         interrupted = True

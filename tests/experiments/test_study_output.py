@@ -282,6 +282,7 @@ def test_interrupt_in_process_keeps_the_finished_rollouts(monkeypatch):
         calls.append(job)
         return {
             "condition": job["condition"],
+            "tag": "t",
             "stats": {"trial": 0, "success": True, "peak_force_n": 0.0},
             "log": None,
         }
@@ -289,7 +290,7 @@ def test_interrupt_in_process_keeps_the_finished_rollouts(monkeypatch):
     monkeypatch.setattr(conditions, "_run_job", fake_job)
     jobs = [{"condition": c} for c in ("1", "2a", "3", "4")]
     with pytest.raises(conditions.StudyInterrupted) as info:
-        conditions._run_jobs(jobs, {}, 1, "t", time.perf_counter())
+        conditions._run_jobs(jobs, {}, 1, time.perf_counter())
     assert [r["condition"] for r in info.value.done] == ["1", "2a"]
 
 
@@ -348,3 +349,26 @@ def test_ctrl_c_writes_partial_results_and_exits_130(tmp_path):
     assert '"partial": true' in "".join(printed)
     rows = list(csv.DictReader(open(out / "table_trials.csv")))
     assert len(rows) == done
+
+
+@pytest.mark.slow
+def test_seeds_prepared_in_parallel_give_the_numbers_of_one_seed_after_the_other(tmp_path):
+    """With --jobs >= 2 and two seeds the recording and training of the seeds run in worker
+    processes and all rollouts share one pool; every per-trial number equals the sequential
+    path's (a tiny configuration: one trial of conditions 3 and 2a, no sweep, no hold)."""
+    from experiments import conditions
+
+    cfg = conditions.paper_config("button", quick=True, seeds=(0, 1))
+    cfg.trials, cfg.conditions, cfg.hold, cfg.sweep = 1, ("2a", "3"), (), False
+    cfg.jobs = 2
+    par = conditions.run_seeds_parallel(cfg, tmp_path / "par", time.perf_counter())
+    cfg.jobs = 1
+    seq = [conditions.run_seed(cfg, s, tmp_path / "seq", time.perf_counter()) for s in (0, 1)]
+    for a, b in zip(par, seq, strict=True):
+        assert a["seed"] == b["seed"] and not a["interrupted"]
+        assert sorted(a["per_cond"]) == ["2a", "3"]
+        for c in a["per_cond"]:
+            for ta, tb in zip(a["per_cond"][c], b["per_cond"][c], strict=True):
+                assert ta.keys() == tb.keys()
+                for k in ta:
+                    np.testing.assert_array_equal(np.asarray(ta[k]), np.asarray(tb[k]), err_msg=k)
