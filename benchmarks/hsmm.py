@@ -368,8 +368,17 @@ def main(argv=None) -> int:
             "tick, OnlineRegressorGroup of both (p99)",
             float(np.percentile(lat, 99)),
             "us",
-            "<= 100 us",
+            "<= 50 us",
         )
+    )
+    # the object the policies run (hsmmgmr.policies: the group plus its lost-filter handling)
+    from hsmmgmr.policies import OnlineGMRGroup
+
+    pg = OnlineGMRGroup([m1.online_regressor(qdims, odims), m2.online_regressor(qdims, odims)])
+    lat, _ = ticks(pg.step, pg.reset)
+    rows.append(("tick, policies.OnlineGMRGroup (median)", float(np.median(lat)), "us", ""))
+    rows.append(
+        ("tick, policies.OnlineGMRGroup (p99)", float(np.percentile(lat, 99)), "us", "<= 50 us")
     )
 
     if args.long:
