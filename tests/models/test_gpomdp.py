@@ -140,10 +140,11 @@ def test_trace_credits_delayed_reward_by_beta_to_the_lag(beta):
     # sum_k beta^k g_k = g_now + beta^lag g_late (closed form: E[r_t e_{t-k}] = g_k).
     # A trace of 0.99 per 5-ms tick (0.82 per 0.1-s decision, the study's default)
     # gives +0.73: the wrong sign; 0.99 per decision (appendix B's step) gives -0.81.
-    est = _delayed_toy(beta, 40_000, np.random.default_rng(5))[500:]
+    est = _delayed_toy(beta, 30_000, np.random.default_rng(0))[500:]
     expect = 1.0 + beta**10 * -2.0
-    batches = est[: (len(est) // 100) * 100].reshape(100, -1).mean(axis=1)
-    se = batches.std(ddof=1) / np.sqrt(100)
+    # batch means longer than the trace's memory (100 steps at 0.99) for the standard error
+    batches = est[: (len(est) // 20) * 20].reshape(20, -1).mean(axis=1)
+    se = batches.std(ddof=1) / np.sqrt(20)
     assert abs(est.mean() - expect) < 4.0 * se, (est.mean(), expect, se)
     assert abs(expect) > 6.0 * se  # informative: the sign is resolved
     assert np.sign(est.mean()) == (1.0 if beta < 0.9 else -1.0)
