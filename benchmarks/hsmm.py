@@ -338,17 +338,19 @@ def main(argv=None) -> int:
     q = demos1[1][:, :7]
     n_rep = 1 if args.quick else 3
 
-    def ticks(step, reset):
+    def ticks(step, reset, n=None):
+        """Latencies of ``step(q[t])`` (or ``step(t)`` for ``t < n``), us."""
         lat, cpu = [], []
         gc.collect()
         gc.disable()  # a control loop would not let the cyclic GC run inside a tick either
         try:
             for _ in range(n_rep):
                 reset()
-                for t in range(q.shape[0]):
+                for t in range(q.shape[0] if n is None else n):
+                    x = q[t] if n is None else t
                     c0 = time.process_time()
                     t0 = time.perf_counter()
-                    step(q[t])
+                    step(x)
                     lat.append(time.perf_counter() - t0)
                     cpu.append(time.process_time() - c0)
         finally:
@@ -371,6 +373,16 @@ def main(argv=None) -> int:
             "<= 50 us",
         )
     )
+    # the recursion alone (HSMMFilter.recursion), on each backend
+    for b in backends:
+        m1.backend = b
+        f = m1.filter(qdims)
+        lbs = [f.log_emissions(x) for x in q[: 1000 if b == "ffi" else 200]]
+        lat, _ = ticks(
+            lambda x, f=f, lbs=lbs: f.recursion.step(lbs[x]), f.recursion.reset, n=len(lbs)
+        )
+        rows.append((f"[{b}] forward recursion step (median)", float(np.median(lat)), "us", ""))
+    m1.backend = "auto"
     # the object the policies run (hsmmgmr.policies: the group plus its lost-filter handling)
     from hsmmgmr.policies import OnlineGMRGroup
 
