@@ -417,6 +417,9 @@ def main(argv=None) -> int:
         print("\nsummary over trials with a positive drift loss:")
         for key in ("ceil", "ceil2", "learn"):
             fr = [(r[0]["drift"] - r[0][key]) / r[1] for r in ok if np.isfinite(r[0][key])]
+            if not fr:
+                print(f"  recovered share {key:>5}: every session diverged")
+                continue
             print(
                 f"  recovered share {key:>5}: mean {np.mean(fr):+.2f}, per trial "
                 f"{np.array2string(np.array(fr), precision=2)}"
