@@ -128,7 +128,7 @@ def test_quick_run_drift_hurts_and_the_robot_without_estimator_is_worst(quick):
     "5 of 5 completed trials, but the paired log-ratio interval still includes 0 "
     "([-0.012, 0.18]) and one learner diverged. Cause (benchmarks/coop_diagnostics.py): not "
     "the policy class (a frozen hindsight W recovers 86 % of the loss) but the gradient's "
-    "per-segment SNR of 0.1-0.4 (the learner moves 5-12 % of the way in 14 segments) and the "
+    "per-segment SNR of ~0.1-0.3 (the learner moves 5-12 % of the way in 14 segments) and the "
     "0.5-s trace's bias; no alpha_p/trace/baseline gave an interval above 0 on seeds 0 and 2; "
     "docs/cooperative_holding.md, 'Why the learner learns little'",
 )
