@@ -190,6 +190,10 @@ class SessionConfig:
             raise ValueError(f"baseline must be one of {BASELINES}, got {self.baseline!r}")
         if int(self.n_segments) < 3:
             raise ValueError(f"n_segments must be >= 3, got {self.n_segments}")
+        if self.sigma0 is not None and not 0.0 < float(self.sigma0) < self.sigma_scale:
+            raise ValueError(
+                f"sigma0 must be in (0, sigma_scale = {self.sigma_scale}) N, got {self.sigma0!r}"
+            )
         if self.policy_w0 is not None:
             w0 = np.asarray(self.policy_w0, dtype=np.float64)
             want_w = (len(self.axes), self.n_channels)

@@ -198,6 +198,8 @@ def test_session_learner_trace_discount_per_tick_or_per_decision():
         SessionConfig(policy_w0=((1.0, 2.0),))
     with pytest.raises(ValueError, match="beta_per"):
         SessionConfig(beta_per="second")
+    with pytest.raises(ValueError, match="sigma0"):
+        SessionConfig(sigma0=1.0)  # the spread's maximum is sigma_scale = 1 N
 
 
 def test_move_baselines_cover_every_phase_of_every_move_once_per_cycle():
