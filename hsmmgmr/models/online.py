@@ -47,6 +47,18 @@ __all__ = [
 ]
 
 
+def _finite_input(x: np.ndarray) -> np.ndarray:
+    """``x`` if every value is finite, else a ValueError naming the first bad column (a sum is
+    the cheapest check at a few values: NaN and inf propagate into it)."""
+    if math.isfinite(np.add.reduce(x)):
+        return x
+    j = int(np.flatnonzero(~np.isfinite(x))[0])
+    raise ValueError(
+        f"x_t: input column {j} is {x[j]} (not finite); pass the measured positions as finite "
+        "numbers"
+    )
+
+
 class FilterLostError(ValueError):
     """The online filter has no mass left: no state of the model can explain the inputs seen
     since the last ``reset()`` (far from every demonstration, or longer than the model
@@ -202,14 +214,14 @@ class HSMMFilter:
         """The (Din,) input vector of one sample given restricted ((Din,)) or as a full row
         ((D,), the columns ``dims`` are taken); ValueError naming both sizes otherwise."""
         x = np.asarray(x, dtype=np.float64).reshape(-1)
-        if x.size == self.dims.size:
-            return x
-        if x.size == self.n_dims:
-            return x[self.dims]
-        raise ValueError(
-            f"x_t: has {x.size} values; expected {self.dims.size} (dims={self.dims.tolist()}) "
-            f"or {self.n_dims} (full row)"
-        )
+        if x.size == self.n_dims and x.size != self.dims.size:
+            x = x[self.dims]
+        elif x.size != self.dims.size:
+            raise ValueError(
+                f"x_t: has {x.size} values; expected {self.dims.size} "
+                f"(dims={self.dims.tolist()}) or {self.n_dims} (full row)"
+            )
+        return _finite_input(x)
 
     def log_emissions(self, x: np.ndarray) -> np.ndarray:
         """(K,) ``log N(x; mu_i^x, Sigma_i^xx)`` of one (Din,) input vector [nats]."""
@@ -238,7 +250,12 @@ class HSMMFilter:
         :meth:`step` does after :meth:`log_emissions`; a group of filters on the same input
         evaluates all their densities in one product). Returns ``h_t`` (K,); raises
         :class:`FilterLostError` as :meth:`step`."""
-        h, ell = self.recursion.step(np.ascontiguousarray(log_emissions, dtype=np.float64))
+        lb = np.ascontiguousarray(log_emissions, dtype=np.float64)
+        if lb.shape != (self.n_states,):
+            raise ValueError(
+                f"log_emissions: expected ({self.n_states},) values, got shape {lb.shape}"
+            )
+        h, ell = self.recursion.step(lb)
         self.t += 1
         self.log_norm_ += ell
         # h_t(i) = P(s_t = i | x_1..x_t): the running segments weighed by the duration
@@ -406,8 +423,7 @@ class OnlineRegressorGroup:
             self.h_ = np.stack(hs) if len({h.shape for h in hs}) == 1 else hs
             return out
         x = np.asarray(x, dtype=np.float64).reshape(-1)
-        if x.size != self._Din:
-            x = self._filters[0].inputs(x)
+        x = self._filters[0].inputs(x) if x.size != self._Din else _finite_input(x)
         lb = whitened_log_density(x, self._emission)  # (n, K)
         h = np.empty_like(self._h)
         for k, (f, r) in enumerate(zip(self._filters, self.regressors, strict=True)):

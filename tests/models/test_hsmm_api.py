@@ -196,6 +196,25 @@ def test_bad_dims_and_shapes(recovered):
         m.filter([0]).step(np.zeros(3))
 
 
+def test_online_non_finite_input_is_named_not_a_lost_filter(recovered):
+    """A NaN or inf input raises a ValueError naming the column, before the recursion: not the
+    FilterLostError that callers catch to reset and go on."""
+    from hsmmgmr.models import FilterLostError, OnlineRegressorGroup
+
+    _, m, _, _ = recovered
+    f = m.filter([0, 1])
+    for bad in (np.array([0.1, np.nan]), np.array([np.inf, 0.0])):
+        with pytest.raises(ValueError, match="column [01] is") as info:
+            f.step(bad)
+        assert not isinstance(info.value, FilterLostError)
+    assert f.t == 0  # nothing advanced
+    with pytest.raises(ValueError, match="log_emissions"):
+        f.advance(np.zeros(m.n_states + 1))
+    grp = OnlineRegressorGroup([m.online_regressor([0], [1]), m.online_regressor([0], [1])])
+    with pytest.raises(ValueError, match="column 0 is nan"):
+        grp.step(np.array([np.nan]))
+
+
 def test_from_params_validation():
     p = _known_model().params_
     with pytest.raises(ValueError, match="zero diagonal"):
