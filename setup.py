@@ -88,7 +88,13 @@ def _extensions() -> list[Extension]:
         _warn("HSMMGMR_NO_EXTENSION is set, the compiled HSMM kernel is not built")
         return []
     # dynamic time warping of hsmmgmr.metrics (plain CPython, no dependency); numpy fallback
-    dtw = Extension(DTW_NAME, sources=["csrc/dtw.cc"], language="c++", optional=True)
+    dtw = Extension(
+        DTW_NAME,
+        sources=["csrc/dtw.cc"],
+        depends=["csrc/py_buffer.h"],
+        language="c++",
+        optional=True,
+    )
     inc, version = _jaxlib_include()
     if inc is None:
         _warn("jaxlib's XLA FFI headers were not found at build time")
@@ -98,6 +104,7 @@ def _extensions() -> list[Extension]:
         Extension(
             EXT_NAME,
             sources=["csrc/hsmm_kernel.cc"],
+            depends=["csrc/py_buffer.h"],
             include_dirs=[inc],
             define_macros=[("HSMMGMR_JAXLIB_VERSION", f'"{version}"')],
             language="c++",

@@ -12,25 +12,13 @@
 #include <string>
 #include <vector>
 
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "py_buffer.h"
 
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using hsmmgmr::GetF64;
 
-bool GetF64(PyObject* obj, Py_ssize_t n, const char* what, Py_buffer* view) {
-  if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return false;
-  const bool ok = view->itemsize == 8 && view->format != nullptr &&
-                  std::string(view->format) == "d" && view->len == n * 8;
-  if (!ok) {
-    PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous float64 buffer of %zd values",
-                 what, n);
-    PyBuffer_Release(view);
-    return false;
-  }
-  return true;
-}
+constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // acc (N, M) row-major: the accumulated cost, as hsmmgmr.metrics._accumulate computes it.
 void Accumulate(const double* a, const double* b, int64_t N, int64_t M, int64_t C,
@@ -83,8 +71,8 @@ PyObject* Path(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     return nullptr;
   }
   Py_buffer va, vb;
-  if (!GetF64(args[0], N * C, "a", &va)) return nullptr;
-  if (!GetF64(args[2], M * C, "b", &vb)) {
+  if (!GetF64(args[0], N * C, false, "a", &va)) return nullptr;
+  if (!GetF64(args[2], M * C, false, "b", &vb)) {
     PyBuffer_Release(&va);
     return nullptr;
   }

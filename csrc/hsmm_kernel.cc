@@ -33,8 +33,7 @@
 
 #include "xla/ffi/api/ffi.h"
 
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "py_buffer.h"
 
 namespace ffi = xla::ffi;
 
@@ -676,21 +675,7 @@ void OnlineFree(PyObject* cap) {
   delete static_cast<Online*>(PyCapsule_GetPointer(cap, kOnlineName));
 }
 
-// A C-contiguous float64 buffer of exactly n values (writable if asked); false with a
-// ValueError naming `what` otherwise.
-bool GetF64(PyObject* obj, Py_ssize_t n, bool writable, const char* what, Py_buffer* view) {
-  const int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-  if (PyObject_GetBuffer(obj, view, flags) < 0) return false;
-  const bool ok = view->itemsize == 8 && view->format != nullptr &&
-                  std::string(view->format) == "d" && view->len == n * 8;
-  if (!ok) {
-    PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous float64 buffer of %zd values",
-                 what, n);
-    PyBuffer_Release(view);
-    return false;
-  }
-  return true;
-}
+using hsmmgmr::GetF64;
 
 Online* GetOnline(PyObject* cap) {
   return static_cast<Online*>(PyCapsule_GetPointer(cap, kOnlineName));
