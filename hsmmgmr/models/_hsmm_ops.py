@@ -2,9 +2,10 @@
 
 All functions are pure, take NamedTuple pytrees of arrays and are meant to run under
 :func:`hsmmgmr.models._jax.x64` (float64). The jitted entry points (``em_step``, ``estep``,
-``loglik``, ``forward_h``, ``end_state_prob``) take a static ``backend``: ``"jax"`` runs the
-blocked kernels below, ``"ffi"`` the same recursions compiled in C++ (:mod:`._ffi`,
-``csrc/hsmm_kernel.cc``); :func:`resolve_backend` maps ``"auto"`` to the one available.
+``loglik``; the filtering ones are in :mod:`._hsmm_filter`) take a static ``backend``:
+``"jax"`` runs the blocked kernels below, ``"ffi"`` the same recursions compiled in C++
+(:mod:`._ffi`, ``csrc/hsmm_kernel.cc``); :func:`resolve_backend` maps ``"auto"`` to the one
+available.
 Shapes: ``K`` states, ``D`` data dims, ``Dm = d_max``, ``T`` (padded) length, ``M`` demos.
 
 Recursions (segment-end convention of method.md section 3: the last segment ends exactly at T)
@@ -179,15 +180,6 @@ def _fwd_tables(tab: HSMMTables, B: int) -> tuple[Array, Array, Array, Array, Ar
     return KS, W1, W2, haz[:, 0:1], sigB
 
 
-def forward_carry(tab: HSMMTables, M: int) -> tuple[Array, Array]:
-    """The forward pass's state before the first step, for :func:`forward_blocked`'s
-    ``carry``: the normalised buffer F (K, M, Dm) (empty) and the start weights s (K, M)."""
-    Dm, K = tab.pmf.shape
-    F0 = jnp.zeros((K, M, Dm), tab.pmf.dtype)
-    s0 = jnp.broadcast_to(tab.init[:, None], (K, M))
-    return F0, s0
-
-
 def forward_blocked(
     tab: HSMMTables,
     logb: Array,
@@ -201,9 +193,10 @@ def forward_blocked(
     logb : (M, T, K) with T a multiple of B. Returns alpha (M, T, K) (alpha_t / p(z_{1:t})),
     ell (M, T) (log p(z_t | z_{1:t-1})), occ (M, T, K) (filtered occupancy; None unless
     ``with_occ``). Internally state-major layouts (K, M, ...) keep the block contractions
-    batched GEMMs. ``carry`` (:func:`forward_carry`'s layout) continues a pass where an
-    earlier call with ``return_carry`` (which appends the final carry to the results)
-    stopped: the online filter's fallback runs this with T = B = 1, one tick at a time.
+    batched GEMMs. ``carry`` (:func:`._hsmm_filter.forward_carry`'s layout) continues a pass
+    where an earlier call with ``return_carry`` (which appends the final carry to the
+    results) stopped: the online filter's fallback runs this with T = B = 1, one tick at a
+    time.
     """
     M, T, K = logb.shape
     Dm = tab.pmf.shape[0]
@@ -247,22 +240,13 @@ def forward_blocked(
             Fn = E[..., :Dm]
         return (Fn, s), outs
 
-    c_end, outs = lax.scan(block, forward_carry(tab, M) if carry is None else carry, (lbb, lbmax))
+    if carry is None:  # an empty buffer and the initial state distribution
+        carry = (jnp.zeros((K, M, Dm), dt), jnp.broadcast_to(tab.init[:, None], (K, M)))
+    c_end, outs = lax.scan(block, carry, (lbb, lbmax))
     alpha = outs[0].transpose(3, 0, 1, 2).reshape(M, T, K)
     ell = outs[1].transpose(2, 0, 1).reshape(M, T)
     occ = outs[2].transpose(3, 0, 1, 2).reshape(M, T, K) if with_occ else None
     return (alpha, ell, occ, c_end) if return_carry else (alpha, ell, occ)
-
-
-@jax.jit
-def forward_tick(
-    tab: HSMMTables, lb: Array, carry: tuple[Array, Array]
-) -> tuple[Array, Array, tuple[Array, Array]]:
-    """One online step of :func:`forward_blocked` (T = B = 1, one sequence): lb (K,) ->
-    (occupancy (K,), log p(z_t | z_{1:t-1}), next carry). The online filter's pure-JAX path
-    (the compiled one is ``online_step`` of ``csrc/hsmm_kernel.cc``)."""
-    _, ell, occ, c = forward_blocked(tab, lb[None, None, :], 1, True, carry, True)
-    return occ[0, 0], ell[0, 0], c
 
 
 def backward_blocked(
@@ -554,56 +538,6 @@ def loglik(params: HSMMParams, Z: Array, lengths: Array, d_max: int, backend: st
     lam = jnp.sum(jnp.where(valid, ell, 0.0), axis=1)
     a_end = jnp.take_along_axis(alpha, (lengths - 1)[:, None, None], axis=1)[:, 0]
     return lam + jnp.log(jnp.sum(a_end, axis=-1))
-
-
-@partial(jax.jit, static_argnames=("d_max", "backend"))
-def forward_h(
-    init: Array,
-    trans: Array,
-    dur_mean: Array,
-    dur_var: Array,
-    means: Array,
-    covs: Array,
-    X: Array,
-    d_max: int,
-    backend: str = "jax",
-) -> Array:
-    """Filtered state probabilities h (T, K) of X (T, Din), emissions (means, covs) on the input
-    dims: ``h_t(i) = P(s_t = i | x_1..x_t)`` (method.md §4, duration survival, not the pmf).
-
-    A row with no mass left (every state's density underflowed) is NaN; the caller raises."""
-    _check_backend(backend)
-    params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
-    tab = make_tables(params, d_max)
-    logb = gaussian_logpdf(X, means, covs)[None]
-    _, _, occ = _forward(tab, logb, d_max, backend, with_occ=True)
-    occ = occ[0]
-    tot = jnp.sum(occ, axis=1, keepdims=True)
-    return jnp.where(tot > 0, occ / jnp.where(tot > 0, tot, 1.0), jnp.nan)
-
-
-@partial(jax.jit, static_argnames=("d_max", "backend"))
-def end_state_prob(
-    init: Array,
-    trans: Array,
-    dur_mean: Array,
-    dur_var: Array,
-    means: Array,
-    covs: Array,
-    X: Array,
-    length: int | Array,
-    d_max: int,
-    backend: str = "jax",
-) -> Array:
-    """(K,) P(the last segment, ending exactly at sample ``length``, is state i | x_1..x_T):
-    the normalised segment-end alpha_T of method.md §3-4 (the smoothed state at the end)."""
-    _check_backend(backend)
-    params = HSMMParams(init, trans, dur_mean, dur_var, means, covs)
-    tab = make_tables(params, d_max)
-    logb = gaussian_logpdf(X, means, covs)[None]
-    alpha, _, _ = _forward(tab, logb, d_max, backend, with_occ=False)
-    a = alpha[0, length - 1]
-    return a / jnp.sum(a)
 
 
 @jax.jit  # one compile instead of one per primitive when called eagerly (HSMM.fit's start)

@@ -58,6 +58,7 @@ from numpy.typing import ArrayLike
 from hsmmgmr._validate import positive, positive_int
 from hsmmgmr.exceptions import NotFittedError
 from hsmmgmr.models import _data, _hsmm_io, _selection
+from hsmmgmr.models import _hsmm_filter as filt
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._em import EMMonitor, Progress, check_n_iter_tol, check_progress
 from hsmmgmr.models._gaussian import log_gaussian, ridge, training_ridge
@@ -383,7 +384,7 @@ class HSMM:
         dims = self._dims(dims)
         with x64():
             args, T = self._filter_args(x, dims)
-            h = ops.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
+            h = filt.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
             h = np.array(np.asarray(h)[:T], dtype=np.float64)  # slice in numpy: no eager JAX op
         bad = ~np.isfinite(h).all(axis=1)
         if bad.any():
@@ -414,7 +415,7 @@ class HSMM:
         dims = self._dims(dims)
         with x64():
             args, T = self._filter_args(x, dims)
-            a = ops.end_state_prob(*args, T, d_max=self.max_duration_, backend=self._backend())
+            a = filt.end_state_prob(*args, T, d_max=self.max_duration_, backend=self._backend())
             a = np.array(a, dtype=np.float64)
         if not np.all(np.isfinite(a)):
             raise ValueError(

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hsmmgmr.models import _ffi
+from hsmmgmr.models import _hsmm_filter as filt
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._gaussian import stack_whitened, whiten, whitened_log_density
 from hsmmgmr.models._jax import x64
@@ -70,7 +71,7 @@ class ForwardRecursion:
 
     The state is O(K d_max) (the normalised segment buffer and the start weights). ``backend``
     ``"ffi"`` runs ``ForwardStep`` of the compiled kernel (the function its batch pass loops
-    over), ``"jax"`` runs :func:`._hsmm_ops.forward_tick` (the batch JAX pass with blocks of
+    over), ``"jax"`` runs :func:`._hsmm_filter.forward_tick` (the batch JAX pass with blocks of
     one step); ``"auto"`` picks the compiled one when it loads.
 
     Parameters
@@ -132,7 +133,7 @@ class ForwardRecursion:
             self._kernel.online_reset(self._state)
         else:
             with x64():
-                self._carry = ops.forward_carry(self._tab, 1)
+                self._carry = filt.forward_carry(self._tab, 1)
 
     def step(self, log_emissions: np.ndarray) -> tuple[np.ndarray, float]:
         """Advance one sample.
@@ -151,7 +152,7 @@ class ForwardRecursion:
             h = np.empty(self._K)
             return h, self._kernel.online_step(self._state, log_emissions, h)
         with x64():
-            occ, ell, self._carry = ops.forward_tick(self._tab, log_emissions, self._carry)
+            occ, ell, self._carry = filt.forward_tick(self._tab, log_emissions, self._carry)
         occ = np.asarray(occ, dtype=np.float64)
         so = float(occ.sum())
         if not so > 0.0:

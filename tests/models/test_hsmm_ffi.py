@@ -26,6 +26,7 @@ import pytest
 
 from benchmarks.letters import DATA, load_letter
 from hsmmgmr.models import HSMM, HSMMParams, _ffi
+from hsmmgmr.models import _hsmm_filter as filt
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._jax import x64
 from tests.models._ref_hsmm import (
@@ -91,8 +92,8 @@ def _compare_forward(par, X, length, d_max, what):
     with x64():
         p = _jparams(par)
         Xj = jnp.asarray(X)
-        h = [ops.forward_h(*p, Xj, d_max=d_max, backend=b) for b in ("jax", "ffi")]
-        e = [ops.end_state_prob(*p, Xj, length, d_max=d_max, backend=b) for b in ("jax", "ffi")]
+        h = [filt.forward_h(*p, Xj, d_max=d_max, backend=b) for b in ("jax", "ffi")]
+        e = [filt.end_state_prob(*p, Xj, length, d_max=d_max, backend=b) for b in ("jax", "ffi")]
     assert_rel(h[1], h[0], f"{what}: forward_h")
     assert_rel(e[1], e[0], f"{what}: end_state_prob")
 
@@ -216,7 +217,7 @@ def test_brute_force_cases(K, D, d_max, ffi_built):
     _compare_forward(par, Z[-1], T, d_max, "bf")
     with x64():
         h = np.asarray(
-            ops.forward_h(*_jparams(par), jnp.asarray(Z[-1]), d_max=d_max, backend="ffi")
+            filt.forward_h(*_jparams(par), jnp.asarray(Z[-1]), d_max=d_max, backend="ffi")
         )
     np.testing.assert_allclose(h[:T], brute_force_filtered(Z[-1, :T], *par, d_max), atol=1e-12)
 
