@@ -4,11 +4,12 @@ with models trained from two sets of demonstrations (run by hand, prints numbers
     python -m benchmarks.box_hold_states [--seed 0] [--trials 0,2]
 
 The demonstrations are recorded with the default held damping design ("held") or with the
-damping designed at every 1 kHz step ("perstep", :class:`benchmarks.refactor_neutral.
-PerStepDesign`, the teacher only). The rollouts use the default controller in both cases. For
-each trial the script prints success, largest excursion, the lead ``|q_cmd - q|`` during the
-hold, and per state of the motion model its occupancy time and mean commanded and measured
-joint speed (states from :meth:`HSMM.forward` on the rollout's measured angles).
+damping designed at every 1 kHz step ("perstep": the teacher only, through
+:func:`benchmarks.refactor_neutral.per_step_controllers`). The rollouts use the default
+controller in both cases. For each trial the script prints success, largest excursion, the
+lead ``|q_cmd - q|`` during the hold, and per state of the motion model its occupancy time and
+mean commanded and measured joint speed (states from :meth:`HSMM.forward` on the rollout's
+measured angles).
 docs/experiments.md quotes the output of 2026-12-16.
 """
 
@@ -23,25 +24,18 @@ import numpy as np
 
 import experiments.conditions as C
 import hsmmgmr.robots.rollout as R
-from benchmarks.refactor_neutral import PerStepDesign
+from benchmarks.refactor_neutral import R_CONTROLLER, per_step_controllers
 
 
 def _rollouts(world: str, seed: int, trials: list[int], out: Path) -> None:
-    orig = R._controller
     if world == "perstep":
-
-        def controller(c, scene):
-            if isinstance(c, str) and c in ("eigen", "diagonal"):
-                return PerStepDesign(scene, c)
-            return orig(c, scene)
-
-        R._controller = controller
+        per_step_controllers()
     cfg = C.paper_config("box", seed=seed)
     cfg.trials = max(trials) + 1
     try:
         prep = C.prepare_seed(cfg, seed, out / world)
     finally:
-        R._controller = orig  # the rollouts: the default controller in both worlds
+        R._controller = R_CONTROLLER  # the rollouts: the default controller in both worlds
     C._init_worker(pickle.dumps({seed: prep["state"]}))
     sk = prep["skill"]
     for j in prep["jobs"]:

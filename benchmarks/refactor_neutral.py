@@ -61,15 +61,23 @@ class PerStepDesign(ImpedanceController):
         return super().apply(q, dq, q_cmd, dq_cmd, h, out)
 
 
-def _patch() -> None:
-    orig_controller = R._controller
+def per_step_controllers() -> None:
+    """Make every rollout that names its controller "eigen" or "diagonal" (the teacher's and
+    the study's) use :class:`PerStepDesign`; undo with ``R._controller = R_CONTROLLER``."""
 
     def controller(c, scene):
         if isinstance(c, str) and c in ("eigen", "diagonal"):
             return PerStepDesign(scene, c)
-        return orig_controller(c, scene)
+        return R_CONTROLLER(c, scene)
 
     R._controller = controller
+
+
+R_CONTROLLER = R._controller
+
+
+def _patch() -> None:
+    per_step_controllers()
 
     orig_record = E.EMMonitor.record
 

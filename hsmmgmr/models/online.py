@@ -390,7 +390,6 @@ class OnlineRegressorGroup:
         self._Din = Din
         self._filters = fs
         self._emission = stack_whitened([f.emission for f in fs])  # const (n, K)
-        self._h = np.empty((n, K))
         self._b = np.stack([r.offsets for r in regs])  # (n, K, Dout)
         Dout = regs[0].factors.gain.shape[1]
         self._G = np.stack(
@@ -426,7 +425,7 @@ class OnlineRegressorGroup:
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         x = self._filters[0].inputs(x) if x.size != self._Din else _finite_input(x)
         lb = whitened_log_density(x, self._emission)  # (n, K)
-        h = np.empty_like(self._h)
+        h = np.empty((len(self._filters), self._filters[0].n_states))
         for k, (f, r) in enumerate(zip(self._filters, self.regressors, strict=True)):
             h[k] = r.h_ = f.advance(lb[k])
         self.h_ = h
