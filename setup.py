@@ -1,5 +1,6 @@
 """Build of the optional compiled kernels: the HSMM recursions (``csrc/hsmm_kernel.cc``: XLA FFI
-custom calls and the online step) and dynamic time warping (``csrc/dtw.cc``, plain CPython).
+custom calls and the online step), dynamic time warping (``csrc/dtw.cc``, plain CPython) and the
+impedance controller's 1 kHz loop (``csrc/impedance.cc``, plain CPython).
 
 Everything else about the package is declared in pyproject.toml. The kernel is one C++17 file
 with no dependency but the XLA FFI headers, which ship with jaxlib (``jax.ffi.include_dir()``;
@@ -23,6 +24,12 @@ from setuptools.command.build_ext import build_ext
 
 EXT_NAME = "hsmmgmr.models._hsmm_kernel"
 DTW_NAME = "hsmmgmr._dtw"
+LOOP_NAME = "hsmmgmr.robots._impedance"
+# plain CPython extensions with a pure-Python fallback each: what the fallback is
+FALLBACKS = {
+    DTW_NAME: "hsmmgmr.metrics will use its numpy DTW",
+    LOOP_NAME: "the rollouts will use numpy's eq. (22) and the Python 1 kHz loop",
+}
 
 
 def _warn(msg: str) -> None:
@@ -73,10 +80,10 @@ class OptionalBuildExt(build_ext):
         try:
             super().build_extension(ext)
         except Exception as exc:  # noqa: BLE001
-            if ext.name == DTW_NAME:
+            if ext.name in FALLBACKS:
                 print(
                     f"hsmmgmr: compiling {ext.name} failed ({type(exc).__name__}: {exc}); "
-                    "hsmmgmr.metrics will use its numpy DTW",
+                    f"{FALLBACKS[ext.name]}",
                     file=sys.stderr,
                 )
             else:
@@ -95,12 +102,22 @@ def _extensions() -> list[Extension]:
         language="c++",
         optional=True,
     )
+    # eq. (22) and the rollouts' 1 kHz stretch (plain CPython; MuJoCo is called through the
+    # addresses of its loaded library, hsmmgmr/robots/_fastloop.py); Python fallback
+    loop = Extension(
+        LOOP_NAME,
+        sources=["csrc/impedance.cc"],
+        depends=["csrc/py_buffer.h"],
+        language="c++",
+        optional=True,
+    )
     inc, version = _jaxlib_include()
     if inc is None:
         _warn("jaxlib's XLA FFI headers were not found at build time")
-        return [dtw]
+        return [dtw, loop]
     return [
         dtw,
+        loop,
         Extension(
             EXT_NAME,
             sources=["csrc/hsmm_kernel.cc"],

@@ -13,7 +13,19 @@ namespace hsmmgmr {
 inline bool GetF64(PyObject* obj, Py_ssize_t n, bool writable, const char* what,
                    Py_buffer* view) {
   const int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-  if (PyObject_GetBuffer(obj, view, flags) < 0) return false;
+  if (PyObject_GetBuffer(obj, view, flags) < 0) {  // name the argument, keep the reason
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyObject* why = value != nullptr ? PyObject_Str(value) : nullptr;
+    PyErr_Format(PyExc_ValueError, "%s: expected a C-contiguous%s float64 buffer of %zd values (%s)",
+                 what, writable ? " writable" : "", n,
+                 why != nullptr ? PyUnicode_AsUTF8(why) : "no buffer");
+    Py_XDECREF(why);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+    return false;
+  }
   const bool ok = view->itemsize == 8 && view->format != nullptr &&
                   std::string(view->format) == "d" && view->len == n * 8;
   if (!ok) {

@@ -58,6 +58,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dsygv as _dsygv
 
 from hsmmgmr._validate import matrix, vector
+from hsmmgmr.robots._fastloop import gain_torque
 from hsmmgmr.robots.panda import Panda
 
 __all__ = [
@@ -161,22 +162,6 @@ def _diagonal_gains(k: np.ndarray, M: np.ndarray, zeta: float) -> np.ndarray:
     return 2.0 * zeta * np.sqrt(np.maximum(k, 0.0) * np.diag(M))
 
 
-def gain_torque(G, err, h, tau_lo, tau_hi, buf, out=None) -> np.ndarray:
-    """Eq. (22) as one product: ``tau = G err + h`` clipped to ``[tau_lo, tau_hi]``.
-
-    ``G = [diag(k) | D]`` (n, 2n) and ``err = [q_cmd - q, dq_cmd - dq]`` (2n,): the one
-    implementation of eq. 22, used by :meth:`ImpedanceController.apply` (1 kHz, buffers
-    preallocated, no checks) and :func:`impedance_torque`. ``buf`` (n,) receives ``G err``;
-    the result goes to ``out`` if given.
-    """
-    tau = G.dot(err, buf)
-    tau += h
-    np.minimum(tau, tau_hi, out=tau)
-    if out is None:
-        return np.maximum(tau, tau_lo)
-    return np.maximum(tau, tau_lo, out=out)
-
-
 def impedance_torque(q, dq, q_cmd, dq_cmd, k, D, tau_dyn, tau_max=None) -> np.ndarray:
     """Eq. (22): ``K (q_cmd - q) + D (dq_cmd - dq) + tau_dyn``, clipped to ``+/- tau_max``.
 
@@ -204,8 +189,9 @@ def impedance_torque(q, dq, q_cmd, dq_cmd, k, D, tau_dyn, tau_max=None) -> np.nd
     G[:, :n].flat[:: n + 1] = k
     G[:, n:] = np.asarray(D, dtype=np.float64)
     err = np.concatenate([np.subtract(q_cmd, q), np.subtract(dq_cmd, dq)]).astype(np.float64)
-    hi = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, dtype=np.float64)
-    return gain_torque(G, err, np.asarray(tau_dyn, dtype=np.float64), -hi, hi, np.empty(n))
+    hi = np.full(n, np.inf) if tau_max is None else np.ascontiguousarray(tau_max, np.float64)
+    h = np.ascontiguousarray(tau_dyn, dtype=np.float64)
+    return gain_torque(G, err, h, -hi, hi, np.empty(n))
 
 
 def closed_loop_damping_ratios(k, M, D) -> np.ndarray:
@@ -264,6 +250,8 @@ class ImpedanceController:
         Configuration of the held design, rad (read-only view).
     design_k : ndarray, shape (7,) or None
         Stiffness of the held design, N m/rad; None before the first design.
+    gain_matrix : ndarray, shape (7, 14) or None
+        ``[diag(k) | D]`` of the held design, read-only; None before the first design.
 
     Notes
     -----
@@ -331,6 +319,11 @@ class ImpedanceController:
         return view
 
     @property
+    def gain_matrix(self) -> np.ndarray | None:
+        """``G = [diag(k) | D]`` (n, 2n) of the held design (read-only), None before one."""
+        return self._G
+
+    @property
     def design_k(self) -> np.ndarray | None:
         return None if self._k_design is None else np.array(self._k_design)
 
@@ -376,6 +369,7 @@ class ImpedanceController:
             G[:, n:].flat[:: n + 1] = _diagonal_gains(k, M, self.zeta)
         else:
             G[:, n:].flat[:: n + 1] = self.d_gains
+        G.setflags(write=False)
         self._G = G
         self._q_design[:] = q
         self._k_design = k.tolist()

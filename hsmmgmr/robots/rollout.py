@@ -34,6 +34,7 @@ import numpy as np
 import scipy.linalg
 from tqdm import tqdm
 
+from hsmmgmr.robots import _fastloop
 from hsmmgmr.robots.controller import ImpedanceController
 from hsmmgmr.robots.rollout_log import ARRAY_FIELDS, RolloutLog
 from hsmmgmr.robots.scenes import Scene, make_scene
@@ -424,6 +425,13 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
     # unless it is gravity only or comes from Pinocchio.
     h_is_bias = use_mj and coriolis
     h = bias
+    # The stretches between ticks run compiled where they are plain: MuJoCo's bias forces as
+    # the compensation, no perturbations, and the controller's own `apply` (the compiled
+    # stretch runs the same GainTorque; a subclass that overrides `apply` keeps its steps).
+    plain = type(ctrl).apply is ImpedanceController.apply
+    compiled = _fastloop.available() and h_is_bias and not perts and plain
+    hold = _fastloop.stretch(scene) if compiled else None
+    lo, hi = ctrl._neg_tau_max, ctrl.tau_max
     bar = tqdm(total=n_steps, desc="rollout", unit="step", mininterval=0.5) if progress else None
     i = 0
     while i < n_steps:
@@ -469,6 +477,9 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
         # ---- the steps up to the next tick: hold, physics, eq. (22), events, checks
         start = i + 1
         stop = min(n_steps, start + (-start) % n_pol, start + (-start) % n_log)
+        if compiled:  # the same steps in C (hsmmgmr.robots._fastloop)
+            hold(stop - start, q_cmd, dq_step, dq_cmd, ctrl.gain_matrix, lo, hi)
+            start = stop
         for i in range(start, stop):
             q_cmd += dq_step
             step1(m, d)

@@ -247,6 +247,8 @@ class Scene:
             self._obj_qadr = int(j.qposadr[0])
             self.object_body = m.body("box").id
         self._M = np.zeros((m.nv, m.nv))
+        #: qpos address of the button joint (its depth, m), -1 for the box
+        self.button_qadr = self._obj_qadr if self.is_button else -1
         # Views of the MjData arrays (fixed for the data's lifetime): the per-step readers below
         # avoid re-creating them through the bindings on every access.
         d = self.data
@@ -268,9 +270,9 @@ class Scene:
         d.qpos[:7] = q0
         d.qvel[:7] = dq0
         mujoco.mj_forward(m, d)
-        self._triggered = False
-        self._trigger_time: float | None = None
-        self._max_depth = 0.0
+        # button events [max depth (m), triggered (0/1), trigger time (s)], one array so that
+        # the compiled 1 kHz stretch (hsmmgmr.robots._fastloop.hold_steps) updates them in place
+        self.button_events = np.zeros(3)
         self._start_obj = self.object_pos()
 
     @property
@@ -304,12 +306,13 @@ class Scene:
         :meth:`step` and :func:`hsmmgmr.robots.rollout.rollout` do). Button: maximum cap depth
         and the first time it passes ``trigger_depth``; nothing to track for the box."""
         if self.is_button:
+            ev = self.button_events
             depth = float(self._qpos[self._obj_qadr])
-            if depth > self._max_depth:
-                self._max_depth = depth
-            if not self._triggered and depth >= self.task.trigger_depth:
-                self._triggered = True
-                self._trigger_time = float(self.data.time)
+            if depth > ev[0]:
+                ev[0] = depth
+            if ev[1] == 0.0 and depth >= self.task.trigger_depth:
+                ev[1] = 1.0
+                ev[2] = float(self.data.time)
 
     def mass_matrix(self) -> np.ndarray:
         """Arm inertia matrix from MuJoCo at the current state (``mj_fullM``), (7, 7)."""
@@ -420,11 +423,12 @@ class Scene:
         ``success`` (= box_in_target).
         """
         if self.is_button:
+            max_depth, triggered, t_trig = self.button_events.tolist()
             return {
-                "triggered": self._triggered,
-                "trigger_time": self._trigger_time,
-                "max_depth": self._max_depth,
-                "success": self._triggered,
+                "triggered": bool(triggered),
+                "trigger_time": t_trig if triggered else None,
+                "max_depth": max_depth,
+                "success": bool(triggered),
             }
         pos, quat = self.box_pose()
         # Tilt = angle between the box's z axis and the world z axis.
