@@ -384,6 +384,16 @@ def _runaway(qvel: list[float], dq_limit: list[float]) -> bool:
     return not (math.isfinite(sum(qvel)) and all(map(operator.le, map(abs, qvel), dq_limit)))
 
 
+def _acting(perts: list, start: int, stop: int, dt: float) -> bool:
+    """Whether a perturbation may act at one of the steps ``start..stop-1`` (one without an
+    ``active(t)`` method is taken to act at every step)."""
+    for pert in perts:
+        active = getattr(pert, "active", None)
+        if active is None or any(active(i * dt) for i in range(start, stop)):
+            return True
+    return False
+
+
 def _apply_perturbations(perts: list, scene: Scene, t: float) -> np.ndarray:
     """Let every perturbation add its force at time ``t``; their sum (3,), N."""
     f = perts[0].apply(scene, t)
@@ -426,10 +436,11 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
     h_is_bias = use_mj and coriolis
     h = bias
     # The stretches between ticks run compiled where they are plain: MuJoCo's bias forces as
-    # the compensation, no perturbations, and the controller's own `apply` (the compiled
-    # stretch runs the same GainTorque; a subclass that overrides `apply` keeps its steps).
+    # the compensation, no perturbation acting during the stretch, and the controller's own
+    # `apply` (the compiled stretch runs the same GainTorque; a subclass that overrides
+    # `apply` keeps its steps).
     plain = type(ctrl).apply is ImpedanceController.apply
-    compiled = _fastloop.available() and h_is_bias and not perts and plain
+    compiled = _fastloop.available() and h_is_bias and plain
     hold = _fastloop.stretch(scene) if compiled else None
     lo, hi = ctrl._neg_tau_max, ctrl.tau_max
     bar = tqdm(total=n_steps, desc="rollout", unit="step", mininterval=0.5) if progress else None
@@ -477,7 +488,8 @@ def _simulate(scene, ctrl, policy, log, perts, n_steps, n_pol, n_log, dynamics, 
         # ---- the steps up to the next tick: hold, physics, eq. (22), events, checks
         start = i + 1
         stop = min(n_steps, start + (-start) % n_pol, start + (-start) % n_log)
-        if compiled:  # the same steps in C (hsmmgmr.robots._fastloop)
+        if compiled and not (perts and _acting(perts, start, stop, dt)):
+            # the same steps in C (hsmmgmr.robots._fastloop)
             hold(stop - start, q_cmd, dq_step, dq_cmd, ctrl.gain_matrix, lo, hi)
             start = stop
         for i in range(start, stop):

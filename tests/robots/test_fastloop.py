@@ -112,16 +112,34 @@ def test_numpy_fallback_gives_the_same_rollout_to_rounding(panda, monkeypatch, t
         assert abs(a.events["max_depth"] - b.events["max_depth"]) < 1e-8
 
 
-def test_perturbed_rollouts_keep_the_python_loop_and_agree(panda, monkeypatch):
-    # With a perturbation the stretch runs in Python (the force is added between the steps);
-    # the compiled eq. (22) is the same function either way.
+class _Push:
+    """A perturbation without ``active``: the rollout must run every step in Python."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def reset(self):
+        self.calls = 0
+
+    def apply(self, scene, t):
+        self.calls += 1
+        return np.zeros(3)
+
+
+def test_perturbed_rollouts_run_the_hold_in_python_and_agree(panda, monkeypatch):
+    # The stretches while the hand holds run in Python (its force is added between the
+    # steps), the others compiled; the compiled eq. (22) is the same function either way.
     task = ButtonTask()
     pol = contact_script(panda, task, K, 1.5)
     pert = HoldPerturbation(t_start=0.8, duration=0.3)
     a = _run(task, pol, monkeypatch, "stretch", duration=1.5, perturbation=pert)
     b = _run(task, pol, monkeypatch, "python", duration=1.5, perturbation=pert)
-    np.testing.assert_array_equal(a.q, b.q)
+    for f in FIELDS + ("perturbation_force",):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
     assert np.abs(a.perturbation_force).max() > 0
+    push = _Push()
+    rollout(task, pol, duration=0.1, perturbation=push)
+    assert push.calls == 100
 
 
 def test_stretch_rejects_a_wrong_command_buffer(compiled):
