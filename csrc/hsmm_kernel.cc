@@ -355,10 +355,22 @@ double ForwardStep(const double* lb, const double* trans, const FwdTables& tb, i
     hsum[i] = ah;
   }
   // emission offset m_t = max_i (log b + log pred): c_t >= 1 (see _hsmm_ops.py)
-  double m = -kInf, lbmax = -kInf;
+  // The logs (K per step, a visible share of the step) are taken only where they can matter:
+  // pred <= 1 gives log(pred) <= 0 and lb + log(pred) <= lb, so a state whose lb is not above
+  // the running maximum cannot raise it; m is the maximum of the same values as with every log
+  // taken (the same bits; a NaN term never wins, as in std::max from -inf).
+  int64_t imax = 0;
+  double lbmax = -kInf;
+  for (int64_t i = 0; i < K; ++i)
+    if (lb[i] > lbmax) {
+      lbmax = lb[i];
+      imax = i;
+    }
+  double m = lb[imax] + std::log(pred[imax]);
+  if (std::isnan(m)) m = -kInf;
   for (int64_t i = 0; i < K; ++i) {
+    if (pred[i] <= 1.0 && lb[i] <= m) continue;
     m = std::max(m, lb[i] + std::log(pred[i]));
-    lbmax = std::max(lbmax, lb[i]);
   }
   if (!std::isfinite(m)) m = lbmax;
   double c = 0.0;
