@@ -31,6 +31,11 @@
 #include <string>
 #include <vector>
 
+#if defined(__SSE2__) || defined(_M_X64)
+#include <xmmintrin.h>
+#define HSMMGMR_MXCSR 1
+#endif
+
 #include "xla/ffi/api/ffi.h"
 
 #include "py_buffer.h"
@@ -41,6 +46,25 @@ namespace {
 
 constexpr double kClip = 700.0;  // as _CLIP in _hsmm_ops.py: exp(700) ~ 1e304 stays finite
 constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Every entry point computes with subnormals flushed to zero (FTZ and DAZ on x86), the mode
+// XLA:CPU runs custom calls in: the online step and the batch pass then give the same bits
+// (tested), and the entries that decay at the old end of a ring cost no microcode assists
+// (the online path was 40 % slower without it). Values below 2.2e-308 are zero then; the
+// recursion's normalisation keeps every quantity that matters far above that. The caller's
+// mode is restored on return.
+class FlushDenormals {
+ public:
+#ifdef HSMMGMR_MXCSR
+  FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
+  ~FlushDenormals() { _mm_setcsr(saved_); }
+
+ private:
+  unsigned saved_;
+#else
+  FlushDenormals() {}  // other CPUs: the default mode (XLA's own setting applies in its calls)
+#endif
+};
 
 // Batch layout shared by both calls: nb outer batches (vmap), M demos, T steps, K states,
 // Dm durations.
@@ -419,6 +443,7 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
                        ffi::Buffer<ffi::F64> trans, ffi::Buffer<ffi::F64> hazard,
                        ffi::Buffer<ffi::F64> cont, ffi::ResultBuffer<ffi::F64> alpha,
                        ffi::ResultBuffer<ffi::F64> ell, ffi::ResultBuffer<ffi::F64> occ) {
+  FlushDenormals ftz;
   Shape sh;
   ffi::Error err = GetShape(logb, init, trans, hazard, &sh);
   if (err.failure()) return err;
@@ -595,6 +620,7 @@ ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> length
                         ffi::Buffer<ffi::F64> pmf, ffi::ResultBuffer<ffi::F64> logL,
                         ffi::ResultBuffer<ffi::F64> gamma, ffi::ResultBuffer<ffi::F64> u0,
                         ffi::ResultBuffer<ffi::F64> xi, ffi::ResultBuffer<ffi::F64> dur) {
+  FlushDenormals ftz;
   Shape sh;
   ffi::Error err = GetShape(logb, init, trans, pmf, &sh);
   if (err.failure()) return err;
@@ -697,6 +723,7 @@ Online* GetOnline(PyObject* cap) {
 
 // online_new(K, d_max, init (K), trans (K, K), hazard (d_max, K), cont (d_max - 1, K))
 static PyObject* OnlineNew(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  FlushDenormals ftz;  // the tables too, as in the batch call
   if (nargs != 6) {
     PyErr_SetString(PyExc_TypeError, "online_new(K, d_max, init, trans, hazard, cont)");
     return nullptr;
@@ -824,6 +851,7 @@ static PyObject* OnlineLoad(PyObject*, PyObject* const* args, Py_ssize_t nargs) 
 // online_step(state, lb (K), h (K, written)) -> log p(z_t | z_{1:t-1}); h is the filtered
 // occupancy normalised to sum 1, or all 0 (and the result -inf) when no state explains z_t.
 static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  FlushDenormals ftz;
   Online* on = nargs == 3 ? GetOnline(args[0]) : nullptr;
   if (on == nullptr) {
     if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_step(state, lb, h)");
@@ -844,6 +872,42 @@ static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) 
   PyBuffer_Release(&vl);
   PyBuffer_Release(&vh);
   return PyFloat_FromDouble(so > 0.0 ? ell : -kInf);
+}
+
+// online_run(state, lb (T K), h (T K, written)) -> number of rows filtered before the first
+// one that no state can explain (T when there is none): online_step over a whole sequence,
+// without a Python call per row (HSMM.forward). Rows from the lost one on are left as they
+// were.
+static PyObject* OnlineRun(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  FlushDenormals ftz;
+  Online* on = nargs == 3 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_run(state, lb, h)");
+    return nullptr;
+  }
+  const int64_t K = on->K;
+  const Py_ssize_t n = PyObject_Length(args[1]);
+  if (n < 0) return nullptr;
+  Py_buffer vl, vh;
+  if (!GetF64(args[1], n * K, false, "lb", &vl)) return nullptr;
+  if (!GetF64(args[2], n * K, true, "h", &vh)) {
+    PyBuffer_Release(&vl);
+    return nullptr;
+  }
+  const double* lb = static_cast<const double*>(vl.buf);
+  double* h = static_cast<double*>(vh.buf);
+  Py_ssize_t t = 0;
+  for (; t < n; ++t) {
+    const double ell = ForwardStep(lb + t * K, on->trans.data(), on->tb, K, on->Dm, &on->st,
+                                   on->a.data(), on->o.data());
+    double so = 0.0;
+    for (int64_t i = 0; i < K; ++i) so += on->o[i];
+    if (!(so > 0.0) || !(ell > -kInf)) break;
+    for (int64_t i = 0; i < K; ++i) h[t * K + i] = on->o[i] / so;
+  }
+  PyBuffer_Release(&vl);
+  PyBuffer_Release(&vh);
+  return PyLong_FromSsize_t(t);
 }
 
 static PyObject* Handlers(PyObject*, PyObject*) {
@@ -877,6 +941,8 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_reset(state): start a new sequence"},
     {"online_step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineStep)),
      METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
+    {"online_run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRun)),
+     METH_FASTCALL, "online_run(state, lb (T, K), h (T, K)) -> rows filtered; writes h"},
     {"online_save", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineSave)),
      METH_FASTCALL, "online_save(state) -> bytes (for pickling)"},
     {"online_load", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineLoad)),

@@ -140,6 +140,16 @@ def whitened_log_density(x: np.ndarray, g: WhitenedGaussians) -> np.ndarray:
     return g.const - 0.5 * y.reshape(g.const.shape + (x.shape[0],)).sum(-1)
 
 
+def whitened_log_densities(X: np.ndarray, g: WhitenedGaussians) -> np.ndarray:
+    """:func:`whitened_log_density` of every row of X (T, D): (T, K), one GEMM."""
+    T, D = X.shape
+    y = (X - g.centre) @ g.W.T
+    y -= g.W_mu
+    y = y.reshape(T, -1, D)
+    # einsum's sum of squares: half the time of squaring and reducing the short last axis
+    return g.const - 0.5 * np.einsum("tkd,tkd->tk", y, y)
+
+
 def ridge(X: np.ndarray, reg_covar: float) -> np.ndarray:
     """Covariance ridge relative to the per-column data variance.
 

@@ -103,7 +103,20 @@ def duration_mstep(
         b = jnp.take_along_axis(cb, best[None], axis=0)[0]
         return a, b
 
-    a, b = lax.fori_loop(0, n_newton, body, (a, b))
+    # Newton converges in a few steps; once a step leaves (a, b) exactly unchanged, every later
+    # step would too (it is a function of (a, b) alone), so stopping there gives the bits of
+    # all n_newton steps at a fraction of their cost (each evaluates 7 candidates on (Dm, K)).
+    def cond(c):
+        i, moved, _ = c
+        return (i < n_newton) & moved
+
+    def step(c):
+        i, _, ab = c
+        a1, b1 = body(i, ab)
+        moved = jnp.any((a1 != ab[0]) | (b1 != ab[1]))
+        return i + 1, moved, (a1, b1)
+
+    _, _, (a, b) = lax.while_loop(cond, step, (jnp.int32(0), jnp.bool_(True), (a, b)))
     var = jnp.clip(-(s * s) / (2.0 * b), min_var, max_var)
     # a posterior piled up at d_max drives the unconstrained mean to infinity: keep it within
     # [-d_max, 2 d_max] (the guard below rejects the step if the clipping made it worse)

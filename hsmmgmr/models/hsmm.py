@@ -61,7 +61,12 @@ from hsmmgmr.models import _data, _hsmm_io, _selection
 from hsmmgmr.models import _hsmm_filter as filt
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._em import EMMonitor, Progress, check_n_iter_tol, check_progress
-from hsmmgmr.models._gaussian import log_gaussian, ridge, training_ridge
+from hsmmgmr.models._gaussian import (
+    log_gaussian,
+    ridge,
+    training_ridge,
+    whitened_log_densities,
+)
 from hsmmgmr.models._hsmm_init import (
     check_var_floor,
     effective_floor,
@@ -80,6 +85,7 @@ from hsmmgmr.models.gmr import (
 )
 from hsmmgmr.models.online import (
     FilterLostError,
+    ForwardRecursion,
     HSMMFilter,
     OnlineRegressor,
     OnlineRegressorGroup,
@@ -382,19 +388,44 @@ class HSMM:
         """
         self._check_fitted()
         dims = self._dims(dims)
-        with x64():
-            args, T = self._filter_args(x, dims)
-            h = filt.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
-            h = np.array(np.asarray(h)[:T], dtype=np.float64)  # slice in numpy: no eager JAX op
-        bad = ~np.isfinite(h).all(axis=1)
-        if bad.any():
-            row = int(np.flatnonzero(bad)[0])
+        if self._backend() == "ffi":
+            # the control tick's own path (HSMMFilter: the same densities, the compiled
+            # ForwardStep) over the whole sequence in one call: no JAX dispatch at all
+            tables, emission = self._sequence_filter(dims)
+            x = self._inputs(x, dims)
+            rec = ForwardRecursion(tables, "ffi")  # its own state: thread-safe
+            h, row = rec.run(whitened_log_densities(x, emission))
+            bad = row < len(x)
+        else:
+            with x64():
+                args, T = self._filter_args(x, dims)
+                h = filt.forward_h(*args, d_max=self.max_duration_, backend=self._backend())
+                h = np.array(np.asarray(h)[:T], dtype=np.float64)  # no eager JAX op
+            lost = ~np.isfinite(h).all(axis=1)
+            bad = bool(lost.any())
+            row = int(np.flatnonzero(lost)[0]) if bad else 0
+        if bad:
             raise ValueError(
                 f"x: no state of the model can explain row {row} and the rows before it (the "
                 "forward variable has no mass left); the input is far from every "
                 "demonstration or longer than the model allows"
             )
         return h
+
+    def _sequence_filter(self, dims: np.ndarray) -> tuple[HSMMTables, Any]:
+        """The duration tables and the emission factors on ``dims`` of an :class:`HSMMFilter`,
+        kept for :meth:`forward` (making them costs more than filtering a sequence); made anew
+        when the parameters changed, in place or not (compared by value: microseconds)."""
+        cache = self.__dict__.setdefault("_filters", {})
+        key = tuple(int(d) for d in dims)
+        hit = cache.get(key)
+        p = self.params_
+        if hit is not None and all(np.array_equal(a, b) for a, b in zip(hit[0], p, strict=True)):
+            return hit[1]
+        flt = HSMMFilter(self, dims)
+        value = (flt.recursion._tables, flt.emission)
+        cache[key] = (tuple(np.array(a, copy=True) for a in p), value)
+        return value
 
     def end_state_probabilities(self, x: ArrayLike, dims: ArrayLike) -> np.ndarray:
         """(K,) probability that the demonstration ``x`` ENDS in state i (its last segment ends

@@ -159,6 +159,30 @@ class ForwardRecursion:
             return np.zeros(self._K), -math.inf
         return occ / so, float(ell)
 
+    def run(self, log_emissions: np.ndarray) -> tuple[np.ndarray, int]:
+        """Advance over a whole sequence: :meth:`step` for every row, in one call.
+
+        Parameters
+        ----------
+        log_emissions : (T, K) float64 ``log b_t(i)`` [nats].
+
+        Returns
+        -------
+        h : (T, K) filtered state probabilities of the rows ``< n``; the rest is undefined.
+        n : the number of rows before the first one that no state can explain (T if none).
+        """
+        lb = np.ascontiguousarray(log_emissions, dtype=np.float64)
+        if lb.ndim != 2 or lb.shape[1] != self._K:
+            raise ValueError(f"log_emissions: expected (T, {self._K}) values, got {lb.shape}")
+        h = np.empty_like(lb)
+        if self.backend == "ffi":
+            return h, self._kernel.online_run(self._state, lb, h)
+        for t, row in enumerate(lb):
+            h[t], ell = self.step(row)
+            if ell == -math.inf:
+                return h, t
+        return h, len(lb)
+
 
 class HSMMFilter:
     """Online filtered state probabilities ``h_t = P(s_t | x_1..x_t)`` on ``dims``.

@@ -258,3 +258,35 @@ def test_filter_pickled_mid_sequence_continues_exactly(backend):
     np.testing.assert_array_equal(rest_g, rest_f)
     assert g.log_norm_ == f.log_norm_
     np.testing.assert_array_equal(g2.step(x[150]), rest_f[0])  # untouched by g's steps
+
+
+@pytest.mark.skipif(
+    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+    reason="the compiled HSMM kernel is not built",
+)
+def test_compiled_forward_is_the_online_path_and_follows_parameter_changes():
+    """backend "ffi": forward(x) runs the online filter's densities and ForwardStep over the
+    sequence in one call; it equals the batch JAX pass (1e-12, T = 400, d_max > block) and its
+    cached tables follow the parameters, replaced or changed in place."""
+    rng = np.random.default_rng(21)
+    K, D, d_max = 5, 4, 60
+    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
+    par = HSMMParams(pi, A, rng.uniform(10, 50, K), rng.uniform(4, 60, K), 2 * means, covs)
+    m = HSMM.from_params(par, d_max)
+    x = m.sample(1, rng=1, length=400)[0][0]
+    dims = [0, 2, 3]
+    m.backend = "jax"
+    ref = m.forward(x, dims)
+    m.backend = "ffi"
+    h = m.forward(x, dims)
+    assert np.max(np.abs(h - ref)) < 1e-12
+    np.testing.assert_array_equal(m.forward(x, dims), h)  # the cached tables: same bits
+    # parameters changed in place: the next forward uses them
+    m.params_.dur_mean[:] = m.params_.dur_mean * 0.7
+    m.params_.means[:, 0] += 0.3
+    m.backend = "jax"
+    ref2 = m.forward(x, dims)
+    m.backend = "ffi"
+    h2 = m.forward(x, dims)
+    assert np.max(np.abs(h2 - ref)) > 1e-3
+    assert np.max(np.abs(h2 - ref2)) < 1e-12
