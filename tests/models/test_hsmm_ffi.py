@@ -368,3 +368,36 @@ with x64():
     assert out[1].startswith("hsmmgmr HSMM backend: jax") and "HSMMGMR_DISABLE_FFI" in out[1]
     assert float(out[2]) == pytest.approx(ref, rel=1e-12)
     assert out[3].startswith("RuntimeError") and "HSMMGMR_DISABLE_FFI" in out[3]
+
+
+@pytest.mark.parametrize("scale", [1.0, 40.0], ids=["plain", "sharp"])
+def test_online_steps_are_the_batch_pass_bit_for_bit(ffi_built, scale):
+    """The online filter's step (a Python call per row) and its whole-sequence run are the
+    batch custom call's ForwardStep in the same floating-point mode (subnormals flushed, as
+    XLA runs custom calls): the occupancies are the same bits. ``sharp`` scales the
+    log-densities so that ring entries decay through the subnormal range."""
+    from hsmmgmr.models.online import ForwardRecursion
+
+    rng = np.random.default_rng(31)
+    K, D, d_max = 6, 3, 40
+    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
+    par = HSMMParams(pi, A, rng.uniform(5, 30, K), rng.uniform(4, 40, K), 2 * means, covs)
+    m = HSMM.from_params(par, d_max)
+    x = m.sample(1, rng=2, length=300)[0][0]
+    tab = m.tables()
+    with x64():
+        lb = np.asarray(ops.gaussian_logpdf(jnp.asarray(x), jnp.asarray(par.means),
+                                            jnp.asarray(par.covs))) * scale  # fmt: skip
+        tj = [jnp.asarray(a) for a in tab]
+        _, _, occ = _ffi.forward(jnp.asarray(lb[None]), tj[0], tj[1], tj[3], tj[4])
+    occ = np.asarray(occ)[0]
+    keep = occ.sum(1) > 0
+    # the kernel's normalisation: a sum over the states in order, then one division each
+    ref = occ[keep] / np.add.accumulate(occ[keep], axis=1)[:, -1:]
+    rec = ForwardRecursion(tab, "ffi")
+    h, n = rec.run(lb)
+    assert n == keep.sum() and keep[:n].all()
+    np.testing.assert_array_equal(h[:n], ref[:n])
+    rec.reset()
+    steps = np.array([rec.step(row)[0] for row in lb[:n]])
+    np.testing.assert_array_equal(steps, ref[:n])
