@@ -105,7 +105,13 @@ void StateMajor(const double* src, int64_t rows, int64_t K, double* dst) {
 // The dot products below carry their reductions in kLanes independent partial sums: one
 // accumulator would make each pass latency-bound on the floating-point add chain (the
 // compiler may not reassociate without -ffast-math); the lanes vectorise.
+// The entries summed are >= 0 (no signed zeros), so leaving out a lane that holds exactly 0,
+// or a term that is exactly 0, changes no bit of a sum: the short paths and the skipped zero
+// rows below rely on that.
 constexpr int kLanes = 8;
+
+// exp(x) is exactly 0 below this (also with subnormals flushed): its call can be skipped.
+constexpr double kExpZero = -750.0;
 
 // Ring buffers (why they are here: docs/performance.md). Each state's duration buffer is a
 // ring of Dm entries indexed by segment start (forward) or end (backward), newest first, kept
@@ -193,6 +199,16 @@ inline void RingTrim(Ring* r) {
 // sum_j x[j] a[j] and sum_j x[j] b[j] over j < n.
 inline void Dot2(const double* __restrict x, const double* __restrict a,
                  const double* __restrict b, int64_t n, double* sa_out, double* sb_out) {
+  if (n < kLanes) {  // one lane per entry, then the lanes in order: the same sums, the same bits
+    double ra = 0.0, rb = 0.0;
+    for (int64_t j = 0; j < n; ++j) {
+      ra += x[j] * a[j];
+      rb += x[j] * b[j];
+    }
+    *sa_out = ra;
+    *sb_out = rb;
+    return;
+  }
   double sa[kLanes] = {0.0}, sb[kLanes] = {0.0};
   int64_t j = 0;
   for (; j + kLanes <= n; j += kLanes) {
@@ -219,6 +235,18 @@ inline void Dot2(const double* __restrict x, const double* __restrict a,
 inline void Dot3(const double* __restrict x, const double* __restrict a,
                  const double* __restrict b, const double* __restrict c, int64_t n,
                  double* out) {
+  if (n < kLanes) {  // as in Dot2
+    double ra = 0.0, rb = 0.0, rc = 0.0;
+    for (int64_t j = 0; j < n; ++j) {
+      ra += x[j] * a[j];
+      rb += x[j] * b[j];
+      rc += x[j] * c[j];
+    }
+    out[0] = ra;
+    out[1] = rb;
+    out[2] = rc;
+    return;
+  }
   double sa[kLanes] = {0.0}, sb[kLanes] = {0.0}, sc[kLanes] = {0.0};
   int64_t j = 0;
   for (; j + kLanes <= n; j += kLanes) {
@@ -399,7 +427,8 @@ double ForwardStep(const double* lb, const double* trans, const FwdTables& tb, i
   if (!std::isfinite(m)) m = lbmax;
   double c = 0.0;
   for (int64_t i = 0; i < K; ++i) {
-    bt[i] = std::exp(std::min(lb[i] - m, kClip));
+    const double x = lb[i] - m;
+    bt[i] = x < kExpZero ? 0.0 : std::exp(std::min(x, kClip));
     c += pred[i] * bt[i];
   }
   for (int64_t i = 0; i < K; ++i) {
@@ -424,6 +453,7 @@ double ForwardStep(const double* lb, const double* trans, const FwdTables& tb, i
   for (int64_t i = 0; i < K; ++i) s[i] = 0.0;
   for (int64_t j = 0; j < K; ++j) {
     const double aj = a[j];
+    if (aj == 0.0) continue;  // adds exact zeros (A is finite)
     const double* Aj = trans + j * K;
     for (int64_t i = 0; i < K; ++i) s[i] += aj * Aj[i];
   }
@@ -492,6 +522,7 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
   double* vnext = beta + K;   // v_{t+1} (K)
   double* shat = vnext + K;   // s_hat_t (K)
   double* unext = shat + K;   // u_{t+1} (K)
+  std::vector<int64_t> nz(K), nza(K);
   std::fill(gamma, gamma + T * K, 0.0);
   std::fill(xi, xi + K * K, 0.0);
   std::fill(u0, u0 + K, 0.0);
@@ -551,6 +582,7 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
       for (int64_t i = 0; i < K; ++i) shat[i] = 0.0;
       const double* ap = alpha + (t - 1) * K;
       for (int64_t j = 0; j < K; ++j) {
+        if (ap[j] == 0.0) continue;  // adds exact zeros
         const double* Aj = A + j * K;
         for (int64_t i = 0; i < K; ++i) shat[i] += ap[j] * Aj[i];
       }
@@ -558,7 +590,8 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
     for (int64_t i = 0; i < K; ++i) {
       // Q(e) = b_t H_{t+1}(e) (segment of duration e+1 starting at row t), beta*_t = sum p Q,
       // duration moments += s_hat_t w_t sum p(e+1) (e+1)^k Q(e)
-      const double bti = std::exp(lb[i] - mB) * rmx;
+      const double xb = lb[i] - mB;
+      const double bti = (xb < kExpZero ? 0.0 : std::exp(xb)) * rmx;
       Ring* r = &rings[i];
       umax[i] *= bti;
       double mxr;
@@ -574,10 +607,13 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
       dur[2 * K + i] += coef * (r->W * mom[2]);
     }
     double mx = 0.0;
+    int64_t nb = 0;  // the states with beta*_t(i) != 0: the others add exact zeros
+    for (int64_t i = 0; i < K; ++i)
+      if (bstar[i] != 0.0) nz[nb++] = i;
     for (int64_t j = 0; j < K; ++j) {
       double b = 0.0;
       const double* Aj = A + j * K;
-      for (int64_t i = 0; i < K; ++i) b += Aj[i] * bstar[i];
+      for (int64_t k = 0; k < nb; ++k) b += Aj[nz[k]] * bstar[nz[k]];
       beta[j] = b;
       // H_t(0) = beta_t, H_t(e + 1) = Q_t(e): the push ages the ring
       Ring* r = &rings[j];
@@ -588,13 +624,16 @@ void BackwardOne(const double* lb_all, int64_t L, const double* alpha, const dou
     // segment starts s_hat u and ends alpha v_{t+1} (gamma by their cumulative sums below);
     // xi_raw[j, i] += alpha_{t}(j) u_{t+1}(i)
     const double* at = alpha + t * K;
+    int64_t na = 0;  // the states with alpha_t(j) != 0
+    for (int64_t j = 0; j < K; ++j)
+      if (at[j] != 0.0) nza[na++] = j;
     for (int64_t i = 0; i < K; ++i) {
       const double u = bstar[i] * w;
       gamma[t * K + i] = shat[i] * u;
       const double vn = (t == L - 1) ? endw : vnext[i];
       endat[t * K + i] = at[i] * vn;
-      if (t < L - 1) {
-        for (int64_t j = 0; j < K; ++j) xi[j * K + i] += at[j] * unext[i];
+      if (t < L - 1 && unext[i] != 0.0) {  // zeros add exact zeros
+        for (int64_t k = 0; k < na; ++k) xi[nza[k] * K + i] += at[nza[k]] * unext[i];
       }
       unext[i] = u;
       vnext[i] = beta[i] * w;
