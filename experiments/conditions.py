@@ -412,10 +412,17 @@ def _run_job(job: dict) -> dict:
         pol.reset()
     run = pol if job["gain"] is None else _scaled(pol, job["gain"])
     hold = None if job["hold"] is None else HoldPerturbation(*job["hold"])
+    # one scene per task and worker, reset by every rollout: MuJoCo's model compile and data
+    # allocation cost 5 ms a rollout, and a reset scene runs the same bits as a new one
+    # (tests/experiments: the results do not depend on the job order or on --jobs)
+    scenes = _WORKER.setdefault("scenes", {})
+    scene = scenes.get(job["task"])
+    if scene is None:
+        scene = scenes[job["task"]] = make_scene(job["task"], armature=ARMATURE)
     log = rollout(
         job["task"],
         run,
-        scene=make_scene(job["task"], armature=ARMATURE),
+        scene=scene,
         duration=w["duration"],
         q0=np.asarray(job["q0"]),
         controller=_controller(job["gain"]),

@@ -194,7 +194,10 @@ def test_speed_limit_and_no_spurious_end(skill_and_demos):
 def test_joint_bound_keeps_the_reference_in_the_demonstrated_range(skill_and_demos):
     sk, _, qs, _ = skill_and_demos
     pol = ImpedancePolicy(sk, HSMMStiffness(sk), joint_margin=0.0, speed_limit=None)
-    far = qs[0][0] + 0.5  # measured far off: the regression extrapolates
+    # measured far off: the regression extrapolates. (At + 0.5 rad the filter's state there
+    # rests on ring entries below 1e-308, and whether the free reference leaves the range
+    # flips with the kernel's flush of subnormals: measured; + 0.3 does not depend on it.)
+    far = qs[0][0] + 0.3
     lo = np.minimum(sk.q_lo_, far)  # the start pose is always allowed
     hi = np.maximum(sk.q_hi_, far)
     for i in range(200):
