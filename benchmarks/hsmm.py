@@ -36,9 +36,9 @@ import numpy as np
 # The last ratio measured with dynamax installed (printed when dynamax is not importable):
 # python -m benchmarks.hsmm, both in one run; see docs/performance.md.
 LAST_DYNAMAX = {
-    "date": "2026-12-16 17:51, idle VM, online tick compiled",
-    "hsmm_em_ms": 14.1,
-    "dynamax_em_ms": 15.9,
+    "date": "2026-12-16 19:38, idle VM, kernel without exact zeros",
+    "hsmm_em_ms": 10.64,
+    "dynamax_em_ms": 16.79,
 }
 
 
