@@ -94,22 +94,12 @@ def _extensions() -> list[Extension]:
     if os.environ.get("HSMMGMR_NO_EXTENSION", "") not in ("", "0"):
         _warn("HSMMGMR_NO_EXTENSION is set, the compiled HSMM kernel is not built")
         return []
-    # dynamic time warping of hsmmgmr.metrics (plain CPython, no dependency); numpy fallback
-    dtw = Extension(
-        DTW_NAME,
-        sources=["csrc/dtw.cc"],
-        depends=["csrc/py_buffer.h"],
-        language="c++",
-        optional=True,
-    )
-    # eq. (22) and the rollouts' 1 kHz stretch (plain CPython; MuJoCo is called through the
-    # addresses of its loaded library, hsmmgmr/robots/_fastloop.py); Python fallback
-    loop = Extension(
-        LOOP_NAME,
-        sources=["csrc/impedance.cc"],
-        depends=["csrc/py_buffer.h"],
-        language="c++",
-        optional=True,
+    # plain CPython, no dependency, each with a pure-Python fallback (FALLBACKS): dynamic time
+    # warping of hsmmgmr.metrics; eq. (22) and the rollouts' 1 kHz stretch (MuJoCo is called
+    # through the addresses of its loaded library, hsmmgmr/robots/_fastloop.py)
+    dtw, loop = (
+        Extension(name, sources=[src], depends=["csrc/py_buffer.h"], language="c++", optional=True)
+        for name, src in ((DTW_NAME, "csrc/dtw.cc"), (LOOP_NAME, "csrc/impedance.cc"))
     )
     inc, version = _jaxlib_include()
     if inc is None:

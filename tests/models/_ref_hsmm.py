@@ -164,6 +164,16 @@ def random_params(rng, K, D, d_max):
     return pi, A, mu_d, var_d, means, np.array(covs)
 
 
+def random_sampling_model(rng, K, D, d_max, dur_mean_range, dur_var_range):
+    """A fitted-like HSMM of :func:`random_params` with durations drawn from the given (lo, hi)
+    ranges and the means spread twice as far (sequences sampled from it visit every state)."""
+    from hsmmgmr.models import HSMM, HSMMParams
+
+    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
+    mu_d, var_d = rng.uniform(*dur_mean_range, K), rng.uniform(*dur_var_range, K)
+    return HSMM.from_params(HSMMParams(pi, A, mu_d, var_d, 2 * means, covs), d_max)
+
+
 def naive_posteriors(x, pi, A, mu_d, var_d, means, covs, d_max):
     """Log-space explicit-duration forward-backward written from the definitions (slow).
 

@@ -20,6 +20,7 @@ from tests.models._ref_hsmm import (
     naive_forward,
     naive_posteriors,
     random_params,
+    random_sampling_model,
 )
 
 CONFIGS = [  # (K, D, d_max)
@@ -212,11 +213,7 @@ def test_forward_equals_brute_force_right_censored(K, D, d_max, T, backend):
 def test_filter_step_equals_forward_whole_trajectory(backend):
     """Online filter (one tick at a time) = batch forward to 1e-12 over T = 400, on each
     backend, and the online ticks of the two backends agree."""
-    rng = np.random.default_rng(8)
-    K, D, d_max = 5, 4, 60
-    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
-    par = HSMMParams(pi, A, rng.uniform(10, 50, K), rng.uniform(4, 60, K), 2 * means, covs)
-    m = HSMM.from_params(par, d_max)
+    m = random_sampling_model(np.random.default_rng(8), 5, 4, 60, (10, 50), (4, 60))
     data, _ = m.sample(1, rng=0, length=400)
     x = data[0]
     dims = [1, 3]
@@ -268,11 +265,7 @@ def test_compiled_forward_is_the_online_path_and_follows_parameter_changes():
     """backend "ffi": forward(x) runs the online filter's densities and ForwardStep over the
     sequence in one call; it equals the batch JAX pass (1e-12, T = 400, d_max > block) and its
     cached tables follow the parameters, replaced or changed in place."""
-    rng = np.random.default_rng(21)
-    K, D, d_max = 5, 4, 60
-    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
-    par = HSMMParams(pi, A, rng.uniform(10, 50, K), rng.uniform(4, 60, K), 2 * means, covs)
-    m = HSMM.from_params(par, d_max)
+    m = random_sampling_model(np.random.default_rng(21), 5, 4, 60, (10, 50), (4, 60))
     x = m.sample(1, rng=1, length=400)[0][0]
     dims = [0, 2, 3]
     m.backend = "jax"

@@ -35,6 +35,7 @@ from tests.models._ref_hsmm import (
     forward_scan,
     naive_posteriors,
     random_params,
+    random_sampling_model,
 )
 
 RTOL = 1e-12
@@ -378,11 +379,8 @@ def test_online_steps_are_the_batch_pass_bit_for_bit(ffi_built, scale):
     log-densities so that ring entries decay through the subnormal range."""
     from hsmmgmr.models.online import ForwardRecursion
 
-    rng = np.random.default_rng(31)
-    K, D, d_max = 6, 3, 40
-    pi, A, _, _, means, covs = random_params(rng, K, D, d_max)
-    par = HSMMParams(pi, A, rng.uniform(5, 30, K), rng.uniform(4, 40, K), 2 * means, covs)
-    m = HSMM.from_params(par, d_max)
+    m = random_sampling_model(np.random.default_rng(31), 6, 3, 40, (5, 30), (4, 40))
+    par = m.params_
     x = m.sample(1, rng=2, length=300)[0][0]
     tab = m.tables()
     with x64():
