@@ -12,7 +12,10 @@ The controller of eq. (22) is the :class:`~hsmmgmr.robots.controller.ImpedanceCo
 own step: at every policy tick its ``update`` (the damping design, recomputed when ``k``
 changed or ``q`` moved more than ``redesign_dq``; M(q) from MuJoCo's ``mj_fullM``) and at every
 physics step its ``apply`` with MuJoCo's bias torques after ``mj_step1`` (or Pinocchio's,
-``dynamics="pinocchio"``); the rollout holds no copy of the control law. Optional
+``dynamics="pinocchio"``); the rollout holds no copy of the control law. The steps between two
+ticks run compiled where the extension is built (:mod:`hsmmgmr.robots._fastloop`: the same
+``GainTorque`` as ``apply``, the same bits as the Python loop; ``HSMMGMR_DISABLE_LOOP=1`` turns
+it off), unless a perturbation acts during them or the controller overrides ``apply``. Optional
 perturbations (:mod:`hsmmgmr.robots.perturbation`) add external forces after the controller's
 torque is written and before ``mj_step2``; the controller does not see them.
 
