@@ -12,7 +12,8 @@ K = 15, d_max = 167:
   same run when dynamax is importable, and the ratio HSMM EM / dynamax EM (target <= 0.7);
   without dynamax the last measured ratio is printed, marked as such,
 * median / p99 latency of one online control tick: filter step + GMR for BOTH models of the
-  method (model 1 on [q, dq], model 2 on [q, k], D = 14 each, in_dims = the 7 q columns),
+  method (model 1 on [q, dq] with K = 15, model 2 on [q, k] with K = 20, as in the button
+  study; D = 14 each, in_dims = the 7 q columns),
 * peak memory of fitting a single T = 100 000 demo (``--long``; d_max = 167, 3 EM iterations).
 
 Options: ``--quick`` (fewer repetitions), ``--long`` (also the T = 100 000 memory run, in a
@@ -35,6 +36,8 @@ import numpy as np
 
 # The last ratio measured with dynamax installed (printed when dynamax is not importable):
 # python -m benchmarks.hsmm, both in one run; see docs/performance.md.
+K_STIFFNESS = 20  # states of the button study's stiffness model (its motion model has 15)
+
 LAST_DYNAMAX = {
     "date": "2026-12-16 19:38, idle VM, kernel without exact zeros",
     "hsmm_em_ms": 10.64,
@@ -305,7 +308,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     m1 = HSMM(n_states=K, max_duration=d_max).fit(demos1, n_iter=30 if args.quick else 100)
     t_fit = time.perf_counter() - t0
-    m2 = HSMM(n_states=K, max_duration=d_max).fit(demos2, n_iter=30 if args.quick else 100)
+    # model 2 with the button study's sizes (motion K = 15, stiffness K = 20: the tick then
+    # stacks members of different K, as the study's policy does)
+    m2 = HSMM(n_states=K_STIFFNESS, max_duration=d_max).fit(
+        demos2, n_iter=30 if args.quick else 100
+    )
     rows.append((f"fit model 1 ({m1.n_iter_} iterations, incl. compile)", t_fit, "s", ""))
     qdims = list(range(7))
     odims = list(range(7, 14))

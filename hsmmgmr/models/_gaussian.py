@@ -84,7 +84,7 @@ class WhitenedGaussians(NamedTuple):
     centre : (D,) ``c``.
     W : (K D, D) the stacked ``W_k``.
     W_mu : (K D,) the stacked ``W_k (mu_k - c)``.
-    const : (K,) ``-0.5 (D log 2 pi + log det Sigma_k)``; (n, K) once stacked.
+    const : (K,) ``-0.5 (D log 2 pi + log det Sigma_k)``; (sum K_i,) once stacked.
     """
 
     centre: np.ndarray
@@ -118,7 +118,8 @@ def whiten(means: np.ndarray, covs: np.ndarray) -> WhitenedGaussians:
 
 
 def stack_whitened(members: Sequence[WhitenedGaussians]) -> WhitenedGaussians:
-    """Several models' factors (same D) as one: ``const`` becomes (n, K), one shared centre.
+    """Several models' factors (same D, any K_i) as one: ``const`` becomes (sum K_i,), in
+    member order, one shared centre.
 
     ``W (mu - c') = W (mu - c) + W (c - c')`` re-centres each member on the common ``c'``.
     """
@@ -127,13 +128,13 @@ def stack_whitened(members: Sequence[WhitenedGaussians]) -> WhitenedGaussians:
         centre=c,
         W=np.concatenate([g.W for g in members]),
         W_mu=np.concatenate([g.W_mu + g.W @ (g.centre - c) for g in members]),
-        const=np.stack([g.const for g in members]),
+        const=np.concatenate([g.const for g in members]),
     )
 
 
 def whitened_log_density(x: np.ndarray, g: WhitenedGaussians) -> np.ndarray:
-    """``log N(x; mu_k, Sigma_k)`` of one vector x (D,) under every component: shape of
-    ``g.const`` ((K,), or (n, K) for stacked factors)."""
+    """``log N(x; mu_k, Sigma_k)`` of one vector x (D,) under every component: the shape of
+    ``g.const`` ((K,); (sum K_i,) for stacked factors)."""
     y = g.W @ (x - g.centre)
     y -= g.W_mu
     y *= y

@@ -373,11 +373,12 @@ class OnlineRegressorGroup:
     """Several :class:`OnlineRegressor` s driven by the same input, advanced in one call.
 
     The method runs two HSMMs per control tick on the same measured ``q`` (model 1 -> ``dq*``,
-    model 2 -> ``k*``). When the models share ``K`` and the input/output sizes, the emission
-    densities of all members are one stacked product and the regression another; each
-    member's forward recursion then advances on its own rows
-    (:meth:`HSMMFilter.advance`). The numbers are those of the individual regressors (to
-    rounding); other combinations step the members one after the other.
+    model 2 -> ``k*``; in the button study K = 15 and 20). The emission densities of all
+    members are one stacked product (their factors concatenated, re-centred on one common
+    centre); each member's forward recursion then advances on its own rows
+    (:meth:`HSMMFilter.advance`); the regressions are one batched product when the members
+    share K and the output size, else one pair of small products per member. The numbers
+    are those of the individual regressors (to rounding).
 
     Parameters
     ----------
@@ -386,7 +387,7 @@ class OnlineRegressorGroup:
     Attributes
     ----------
     regressors : the members.
-    stacked : whether the members' densities and regressions run stacked.
+    stacked : whether the members' densities run stacked (more than one member).
     h_ : (n, K) weights of the last step (a list of (K_i,) arrays when the members' K differ).
 
     ``step(x_t)`` returns a list of ``y*_t`` (one per member). When a member's filter has no
@@ -397,29 +398,31 @@ class OnlineRegressorGroup:
         regs = list(regressors)
         if not regs:
             raise ValueError("OnlineRegressorGroup needs at least one OnlineRegressor")
-        self.regressors = regs
         fs = [r.filter for r in regs]
         f0 = fs[0]
-        same = all(
-            f.n_states == f0.n_states
-            and f.n_inputs == f0.n_inputs
-            and r.factors.gain.shape == regs[0].factors.gain.shape
-            for r, f in zip(regs, fs, strict=True)
-        )
-        self.stacked = same and len(regs) > 1
+        for k, f in enumerate(fs[1:], start=1):
+            if not np.array_equal(f.dims, f0.dims):
+                raise ValueError(
+                    f"regressors[{k}] reads dims {f.dims.tolist()}, regressors[0] "
+                    f"{f0.dims.tolist()}: the members of a group share their input dims"
+                )
+        self.regressors = regs
+        self.stacked = len(regs) > 1
         self.h_: np.ndarray | list[np.ndarray] | None = None
         if not self.stacked:
             return
-        n, K, Din = len(regs), f0.n_states, f0.n_inputs
-        self._Din = Din
+        self._Din = f0.n_inputs
         self._filters = fs
-        self._emission = stack_whitened([f.emission for f in fs])  # const (n, K)
-        self._b = np.stack([r.offsets for r in regs])  # (n, K, Dout)
-        Dout = regs[0].factors.gain.shape[1]
-        self._G = np.stack(
-            [np.ascontiguousarray(r.factors.gain.reshape(K, Dout * Din)) for r in regs]
-        )  # (n, K, Dout*Din)
-        self._shape = (n, Dout, Din)
+        Ks = [f.n_states for f in fs]
+        self._split = np.cumsum(Ks)[:-1]
+        self._emission = stack_whitened([f.emission for f in fs])  # const (sum K_i,)
+        gains = [r.factors.gain for r in regs]  # (K_i, Dout_i, Din)
+        self._batched = len({g.shape for g in gains}) == 1
+        if self._batched:
+            n, (K, Dout, Din) = len(regs), gains[0].shape
+            self._b = np.stack([r.offsets for r in regs])  # (n, K, Dout)
+            self._G = np.stack([np.ascontiguousarray(g.reshape(K, Dout * Din)) for g in gains])
+            self._shape = (n, Dout, Din)
         self.reset()
 
     def reset(self) -> None:
@@ -442,18 +445,25 @@ class OnlineRegressorGroup:
         """
         if not self.stacked:
             out = [r.step(x) for r in self.regressors]
-            hs = [r.h_ for r in self.regressors]
-            # (n, K) when the members share K, else a list of (K_i,) arrays
-            self.h_ = np.stack(hs) if len({h.shape for h in hs}) == 1 else hs
+            self.h_ = np.stack([r.h_ for r in self.regressors])
             return out
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         x = self._filters[0].inputs(x) if x.size != self._Din else _finite_input(x)
-        lb = whitened_log_density(x, self._emission)  # (n, K)
-        h = np.empty((len(self._filters), self._filters[0].n_states))
-        for k, (f, r) in enumerate(zip(self._filters, self.regressors, strict=True)):
-            h[k] = r.h_ = f.advance(lb[k])
-        self.h_ = h
-        hb = np.matmul(h[:, None, :], self._b)[:, 0]
-        hg = np.matmul(h[:, None, :], self._G)[:, 0].reshape(self._shape)
-        out = hb + np.matmul(hg, x)
-        return list(out)
+        lbs = np.split(whitened_log_density(x, self._emission), self._split)
+        hs = [
+            f.advance(lb) for f, lb in zip(self._filters, lbs, strict=True)
+        ]  # one recursion step per member
+        for r, h in zip(self.regressors, hs, strict=True):
+            r.h_ = h
+        if self._batched:
+            h = np.stack(hs)
+            self.h_ = h
+            hb = np.matmul(h[:, None, :], self._b)[:, 0]
+            hg = np.matmul(h[:, None, :], self._G)[:, 0].reshape(self._shape)
+            return list(hb + np.matmul(hg, x))
+        # (n, K) when the members share K, else a list of (K_i,) arrays
+        self.h_ = np.stack(hs) if len({h.shape for h in hs}) == 1 else hs
+        return [
+            h @ r.offsets + (h @ r._G).reshape(r._shape) @ x
+            for h, r in zip(hs, self.regressors, strict=True)
+        ]

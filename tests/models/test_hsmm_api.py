@@ -345,3 +345,25 @@ def test_no_mass_left_raises_instead_of_returning_nan():
         f.step(x[4])
     f.reset()
     np.testing.assert_allclose(f.step(x[0]), 1.0)
+
+
+def test_online_regressor_group_stacks_members_of_different_sizes(recovered):
+    """As in the button study (K = 15 and 20): members with different K run
+    stacked and give each member's own outputs and weights (1e-12); members reading other
+    input dims are refused."""
+    from hsmmgmr.models import OnlineRegressorGroup
+
+    true, m, data, _ = recovered
+    big = HSMM(n_states=5, max_duration=60, seed=3).fit(data, n_iter=5)
+    x = data[1]
+    solo = [m.online_regressor([0], [1]), big.online_regressor([0], [1])]
+    grp = OnlineRegressorGroup([m.online_regressor([0], [1]), big.online_regressor([0], [1])])
+    assert grp.stacked
+    for xt in x:
+        ys = grp.step(xt)
+        for k, (r, yg) in enumerate(zip(solo, ys, strict=True)):
+            np.testing.assert_allclose(yg, r.step(xt), atol=1e-12)
+            np.testing.assert_allclose(grp.h_[k], r.h_, atol=1e-12)
+    assert [len(h) for h in grp.h_] == [3, 5]
+    with pytest.raises(ValueError, match="share their input dims"):
+        OnlineRegressorGroup([m.online_regressor([0], [1]), m.online_regressor([1], [0])])
