@@ -189,12 +189,14 @@ def test_log_gaussians_agree_with_scipy():
     w = G.whiten(means, covs)
     for n in range(X.shape[0]):
         np.testing.assert_allclose(G.whitened_log_density(X[n], w), ref[n], rtol=1e-12)
-    w2 = G.whiten(means + 1.0, covs)
+    # members of different K (the button study's 15 and 20), each on its own centre
+    w2 = G.whiten(means[:3] + 1.0, covs[:3])
     st = G.stack_whitened([w, w2])
-    ref2 = G.log_gaussian(X, means + 1.0, covs)
+    ref2 = G.log_gaussian(X, means[:3] + 1.0, covs[:3])
+    assert st.const.shape == (K + 3,)
     for n in range(X.shape[0]):
         np.testing.assert_allclose(
-            G.whitened_log_density(X[n], st), np.stack([ref[n], ref2[n]]), rtol=1e-12
+            G.whitened_log_density(X[n], st), np.concatenate([ref[n], ref2[n]]), rtol=1e-12
         )
 
 
