@@ -949,6 +949,179 @@ static PyObject* OnlineRun(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   return PyLong_FromSsize_t(t);
 }
 
+// The whole control tick of an online regressor (hsmmgmr.models.online.OnlineRegressor.step
+// on the compiled backend): the K Gaussian log-densities of the input (the arithmetic of
+// _gaussian.whitened_log_density), one ForwardStep and the regression of eq. 20 written as
+// y = h b + (sum_i h_i G_i) x. One call instead of a dozen numpy calls per tick; numpy's
+// version of the same three steps is the fallback and the reference (tested to 1e-12).
+namespace {
+
+constexpr const char* kRegName = "hsmmgmr.models._hsmm_kernel.Regression";
+
+struct Regression {
+  int64_t K = 0, Din = 0, Dout = 0, D = 0;  // D: the model's full row size
+  std::vector<int64_t> dims;                 // (Din) the input columns of a full row
+  std::vector<double> centre, W, W_mu, cst, b, G, x, lb;
+};
+
+void RegressionFree(PyObject* cap) {
+  delete static_cast<Regression*>(PyCapsule_GetPointer(cap, kRegName));
+}
+
+bool CopyF64(PyObject* obj, Py_ssize_t n, const char* what, std::vector<double>* out) {
+  Py_buffer v;
+  if (!GetF64(obj, n, false, what, &v)) return false;
+  const double* p = static_cast<const double*>(v.buf);
+  out->assign(p, p + n);
+  PyBuffer_Release(&v);
+  return true;
+}
+
+}  // namespace
+
+// regression_new(D, dims (sequence of Din ints), centre (Din), W (K Din, Din), W_mu (K Din),
+//                const (K), b (K, Dout), G (K, Dout Din)) -> regression (copies of the tables)
+static PyObject* RegressionNew(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 8) {
+    PyErr_SetString(PyExc_TypeError, "regression_new(D, dims, centre, W, W_mu, const, b, G)");
+    return nullptr;
+  }
+  const long long D = PyLong_AsLongLong(args[0]);
+  if (PyErr_Occurred()) return nullptr;
+  PyObject* seq = PySequence_Fast(args[1], "regression_new: dims must be a sequence of ints");
+  if (seq == nullptr) return nullptr;
+  auto* r = new Regression();
+  r->D = D;
+  const Py_ssize_t Din = PySequence_Fast_GET_SIZE(seq);
+  for (Py_ssize_t j = 0; j < Din; ++j) {
+    const long long d = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(seq, j));
+    if ((d == -1 && PyErr_Occurred()) || d < 0 || d >= D) {
+      if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "regression_new: dims out of range");
+      Py_DECREF(seq);
+      delete r;
+      return nullptr;
+    }
+    r->dims.push_back(d);
+  }
+  Py_DECREF(seq);
+  r->Din = Din;
+  const Py_ssize_t K = PyObject_Length(args[5]);
+  Py_ssize_t nb = -1;  // K Dout values: the size of b's buffer
+  {
+    Py_buffer vb;
+    if (PyObject_GetBuffer(args[6], &vb, PyBUF_C_CONTIGUOUS) == 0) {
+      nb = vb.len / 8;
+      PyBuffer_Release(&vb);
+    }
+  }
+  if (K < 1 || Din < 1 || nb < 0) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "regression_new: empty tables");
+    delete r;
+    return nullptr;
+  }
+  r->K = K;
+  r->Dout = nb / K;
+  if (!CopyF64(args[2], Din, "centre", &r->centre) ||
+      !CopyF64(args[3], K * Din * Din, "W", &r->W) ||
+      !CopyF64(args[4], K * Din, "W_mu", &r->W_mu) || !CopyF64(args[5], K, "const", &r->cst) ||
+      !CopyF64(args[6], K * r->Dout, "b", &r->b) ||
+      !CopyF64(args[7], K * r->Dout * Din, "G", &r->G)) {
+    delete r;
+    return nullptr;
+  }
+  r->x.assign(Din, 0.0);
+  r->lb.assign(K, 0.0);
+  PyObject* cap = PyCapsule_New(r, kRegName, RegressionFree);
+  if (cap == nullptr) delete r;
+  return cap;
+}
+
+// online_regress(state, regression, x (Din or D), h (K, written), y (Dout, written))
+//   -> log p(z_t | z_{1:t-1}) (-inf, h all 0 and y untouched when no state explains z_t), or
+//   None when x has neither size or a value that is not finite: then nothing has changed and
+//   the caller names the fault.
+static PyObject* OnlineRegress(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  FlushDenormals ftz;
+  Online* on = nargs == 5 ? GetOnline(args[0]) : nullptr;
+  auto* r = nargs == 5 ? static_cast<Regression*>(PyCapsule_GetPointer(args[1], kRegName))
+                       : nullptr;
+  if (on == nullptr || r == nullptr) {
+    if (!PyErr_Occurred())
+      PyErr_SetString(PyExc_TypeError, "online_regress(state, regression, x, h, y)");
+    return nullptr;
+  }
+  if (r->K != on->K) {
+    PyErr_SetString(PyExc_ValueError, "online_regress: the regression is for another model");
+    return nullptr;
+  }
+  const int64_t K = r->K, Din = r->Din, Dout = r->Dout;
+  Py_buffer vx;
+  if (PyObject_GetBuffer(args[2], &vx, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return nullptr;
+  const bool f64 = vx.itemsize == 8 && vx.format != nullptr && std::string(vx.format) == "d";
+  const Py_ssize_t n = f64 ? vx.len / 8 : -1;
+  const double* px = static_cast<const double*>(vx.buf);
+  double* x = r->x.data();
+  bool ok = n == Din || n == r->D;
+  if (ok) {
+    for (int64_t j = 0; j < Din; ++j) {
+      x[j] = n == Din ? px[j] : px[r->dims[j]];
+      ok = ok && std::isfinite(x[j]);
+    }
+  }
+  PyBuffer_Release(&vx);
+  if (!ok) Py_RETURN_NONE;
+  Py_buffer vh, vy;
+  if (!GetF64(args[3], K, true, "h", &vh)) return nullptr;
+  if (!GetF64(args[4], Dout, true, "y", &vy)) {
+    PyBuffer_Release(&vh);
+    return nullptr;
+  }
+  double* h = static_cast<double*>(vh.buf);
+  double* y = static_cast<double*>(vy.buf);
+  // log N(x; mu_k, Sigma_k) = const_k - 0.5 |W_k (x - c) - W_k (mu_k - c)|^2
+  double dx[64];
+  std::vector<double> dxv;
+  double* d = dx;
+  if (Din > 64) {
+    dxv.resize(Din);
+    d = dxv.data();
+  }
+  for (int64_t j = 0; j < Din; ++j) d[j] = x[j] - r->centre[j];
+  const double* W = r->W.data();
+  for (int64_t k = 0; k < K; ++k) {
+    double ss = 0.0;
+    for (int64_t row = k * Din; row < (k + 1) * Din; ++row) {
+      double v = 0.0;
+      for (int64_t j = 0; j < Din; ++j) v += W[row * Din + j] * d[j];
+      v -= r->W_mu[row];
+      ss += v * v;
+    }
+    r->lb[k] = r->cst[k] - 0.5 * ss;
+  }
+  const double ell = ForwardStep(r->lb.data(), on->trans.data(), on->tb, K, on->Dm, &on->st,
+                                 on->a.data(), on->o.data());
+  double so = 0.0;
+  for (int64_t i = 0; i < K; ++i) so += on->o[i];
+  for (int64_t i = 0; i < K; ++i) h[i] = so > 0.0 ? on->o[i] / so : 0.0;
+  if (so > 0.0) {
+    // eq. 20: y = sum_i h_i b_i + (sum_i h_i G_i) x
+    for (int64_t o = 0; o < Dout; ++o) {
+      double acc = 0.0;
+      for (int64_t i = 0; i < K; ++i) acc += h[i] * r->b[i * Dout + o];
+      double gx = 0.0;
+      for (int64_t j = 0; j < Din; ++j) {
+        double g = 0.0;
+        for (int64_t i = 0; i < K; ++i) g += h[i] * r->G[(i * Dout + o) * Din + j];
+        gx += g * x[j];
+      }
+      y[o] = acc + gx;
+    }
+  }
+  PyBuffer_Release(&vh);
+  PyBuffer_Release(&vy);
+  return PyFloat_FromDouble(so > 0.0 ? ell : -kInf);
+}
+
 static PyObject* Handlers(PyObject*, PyObject*) {
   PyObject* d = PyDict_New();
   if (d == nullptr) return nullptr;
@@ -982,6 +1155,10 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
     {"online_run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRun)),
      METH_FASTCALL, "online_run(state, lb (T, K), h (T, K)) -> rows filtered; writes h"},
+    {"regression_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(RegressionNew)),
+     METH_FASTCALL, "regression_new(D, dims, centre, W, W_mu, const, b, G) -> regression"},
+    {"online_regress", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRegress)),
+     METH_FASTCALL, "online_regress(state, regression, x, h, y) -> ell or None; writes h, y"},
     {"online_save", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineSave)),
      METH_FASTCALL, "online_save(state) -> bytes (for pickling)"},
     {"online_load", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineLoad)),

@@ -11,8 +11,10 @@ The forward recursion of a tick is not written here: it is the batch pass's own 
 one tick at a time (:class:`ForwardRecursion`): the compiled ``ForwardStep`` of
 ``csrc/hsmm_kernel.cc`` (the one the batch FFI kernel loops over) when the extension loads, else
 the pure-JAX :func:`._hsmm_ops.forward_blocked` with blocks of one step (slower: a JAX call per
-tick). The emission densities and the regression are numpy. Online and batch
-:meth:`hsmmgmr.models.HSMM.forward` agree to rounding (~1e-14, tested). The objects are
+tick). On the compiled backend a regressor's whole tick (the emission densities, the step and
+the regression) is one call of the kernel's ``online_regress``; the numpy densities and
+regression are the reference it is tested against (1e-12) and the JAX backend's path. Online
+and batch :meth:`hsmmgmr.models.HSMM.forward` agree to rounding (~1e-14, tested). The objects are
 built from a fitted model by :meth:`HSMM.filter <hsmmgmr.models.HSMM.filter>` and
 :meth:`HSMM.online_regressor <hsmmgmr.models.HSMM.online_regressor>`; this module only reads
 the model's public ``params_``, ``n_dims``, ``backend`` and :meth:`~hsmmgmr.models.HSMM.tables`.
@@ -183,6 +185,28 @@ class ForwardRecursion:
                 return h, t
         return h, len(lb)
 
+    def regression(self, filter: HSMMFilter, offsets: np.ndarray, gain: np.ndarray):
+        """The compiled tick's copy of a regressor's tables (emission factors of ``filter``,
+        ``b`` (K, Dout), ``G`` (K, Dout Din)) for :meth:`regress`; None on the JAX backend."""
+        if self.backend != "ffi":
+            return None
+        e = filter.emission
+        return self._kernel.regression_new(
+            filter.n_dims,
+            [int(d) for d in filter.dims],
+            *(np.ascontiguousarray(a, dtype=np.float64) for a in (e.centre, e.W, e.W_mu)),
+            np.ascontiguousarray(e.const, dtype=np.float64),
+            np.ascontiguousarray(offsets, dtype=np.float64),
+            np.ascontiguousarray(gain, dtype=np.float64),
+        )
+
+    def regress(self, regression, x: np.ndarray, h: np.ndarray, y: np.ndarray) -> float | None:
+        """One whole regressor tick in the kernel: densities of ``x`` ((Din,) or a full (D,)
+        row, C-contiguous float64), :meth:`step`, eq. 20 into ``y`` (Dout,); writes ``h``
+        (K,). Returns ``ell`` as :meth:`step` (-inf: ``y`` untouched), or None when ``x``
+        has another size or a non-finite value (nothing advanced)."""
+        return self._kernel.online_regress(self._state, regression, x, h, y)
+
 
 class HSMMFilter:
     """Online filtered state probabilities ``h_t = P(s_t | x_1..x_t)`` on ``dims``.
@@ -281,6 +305,10 @@ class HSMMFilter:
                 f"log_emissions: expected ({self.n_states},) values, got shape {lb.shape}"
             )
         h, ell = self.recursion.step(lb)
+        return self._account(h, ell)
+
+    def _account(self, h: np.ndarray, ell: float) -> np.ndarray:
+        """Book one recursion step (``t``, ``log_norm_``); ``h`` or FilterLostError."""
         self.t += 1
         self.log_norm_ += ell
         # h_t(i) = P(s_t = i | x_1..x_t): the running segments weighed by the duration
@@ -331,7 +359,21 @@ class OnlineRegressor:
         self.offsets = f.mu_y - np.einsum("koi,ki->ko", f.gain, f.mu_x)
         self._G = np.ascontiguousarray(f.gain.reshape(K, Dout * Din))
         self._shape = (Dout, Din)
+        self._tick = self.filter.recursion.regression(self.filter, self.offsets, self._G)
         self.h_: np.ndarray | None = None
+
+    # the compiled tick's tables are a PyCapsule: rebuilt, not pickled
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_tick": None}
+
+    def __setstate__(self, d: dict) -> None:
+        self.__dict__.update(d)
+        self._tick = self.filter.recursion.regression(self.filter, self.offsets, self._G)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs as one call of the compiled kernel."""
+        return self._tick is not None
 
     @property
     def n_outputs(self) -> int:
@@ -357,6 +399,15 @@ class OnlineRegressor:
         -------
         y : (Dout,) ``y*_t`` [, cov : (Dout, Dout)].
         """
+        if self._tick is not None and not return_cov:
+            xa = np.ascontiguousarray(x, dtype=np.float64)
+            h = np.empty(self.filter.n_states)
+            y = np.empty(self._shape[0])
+            ell = self.filter.recursion.regress(self._tick, xa, h, y)
+            if ell is not None:
+                self.h_ = self.filter._account(h, ell)
+                return y
+            # another size or a non-finite value: inputs() names it (and raises)
         x = self.filter.inputs(x)
         h = self.filter.step(x)
         self.h_ = h
@@ -373,9 +424,11 @@ class OnlineRegressorGroup:
     """Several :class:`OnlineRegressor` s driven by the same input, advanced in one call.
 
     The method runs two HSMMs per control tick on the same measured ``q`` (model 1 -> ``dq*``,
-    model 2 -> ``k*``; in the button study K = 15 and 20). The emission densities of all
-    members are one stacked product (their factors concatenated, re-centred on one common
-    centre); each member's forward recursion then advances on its own rows
+    model 2 -> ``k*``; in the button study K = 15 and 20). On the compiled backend each
+    member's tick is one kernel call (:attr:`OnlineRegressor.compiled`), so the group steps
+    them in turn. Otherwise (JAX backend) the emission densities of all members are one
+    stacked numpy product (their factors concatenated, re-centred on one common centre);
+    each member's forward recursion then advances on its own rows
     (:meth:`HSMMFilter.advance`); the regressions are one batched product when the members
     share K and the output size, else one pair of small products per member. The numbers
     are those of the individual regressors (to rounding).
@@ -387,7 +440,9 @@ class OnlineRegressorGroup:
     Attributes
     ----------
     regressors : the members.
-    stacked : whether the members' densities run stacked (more than one member).
+    compiled : whether every member's tick is one compiled call (then nothing is stacked).
+    stacked : whether the members' densities run stacked (more than one member, not
+        compiled).
     h_ : (n, K) weights of the last step (a list of (K_i,) arrays when the members' K differ).
 
     ``step(x_t)`` returns a list of ``y*_t`` (one per member). When a member's filter has no
@@ -407,7 +462,8 @@ class OnlineRegressorGroup:
                     f"{f0.dims.tolist()}: the members of a group share their input dims"
                 )
         self.regressors = regs
-        self.stacked = len(regs) > 1
+        self.compiled = all(r.compiled for r in regs)
+        self.stacked = len(regs) > 1 and not self.compiled
         self.h_: np.ndarray | list[np.ndarray] | None = None
         if not self.stacked:
             return
@@ -444,8 +500,11 @@ class OnlineRegressorGroup:
             When a member's filter has no mass left (call :meth:`reset`).
         """
         if not self.stacked:
+            x = np.ascontiguousarray(x, dtype=np.float64)  # once for all members
             out = [r.step(x) for r in self.regressors]
-            self.h_ = np.stack([r.h_ for r in self.regressors])
+            hs = [r.h_ for r in self.regressors]
+            # (n, K) when the members share K, else a list of (K_i,) arrays
+            self.h_ = np.stack(hs) if len({h.shape for h in hs}) == 1 else hs
             return out
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         x = self._filters[0].inputs(x) if x.size != self._Din else _finite_input(x)

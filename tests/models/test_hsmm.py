@@ -261,6 +261,84 @@ def test_filter_pickled_mid_sequence_continues_exactly(backend):
     not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
     reason="the compiled HSMM kernel is not built",
 )
+@pytest.mark.parametrize("K,dims,outs", [(5, [0, 2], [1, 3]), (8, [1, 2, 3], [0])])
+def test_compiled_regressor_tick_equals_the_numpy_tick(K, dims, outs):
+    """OnlineRegressor.step on the compiled backend (densities, ForwardStep and eq. 20 in one
+    kernel call) equals numpy's densities, the same step and numpy's eq. 20 (the
+    ``return_cov`` path) to 1e-12, on full and restricted rows, and the JAX backend's tick;
+    bad inputs are named as before and leave the filter where it was; pickled mid-sequence it
+    continues bit for bit."""
+    import pickle
+
+    rng = np.random.default_rng(40 + K)
+    m = random_sampling_model(rng, K, 4, 60, (10, 40), (4, 60))
+    x = m.sample(1, rng=2, length=300)[0][0]
+    a, b = m.online_regressor(dims, outs), m.online_regressor(dims, outs)
+    assert a.compiled
+    for t, xt in enumerate(x):
+        row = xt if t % 2 else xt[dims]
+        ya = a.step(row)
+        yb, _ = b.step(row, return_cov=True)
+        assert ya.shape == (len(outs),)
+        assert np.max(np.abs(ya - yb)) <= 1e-12 * max(1.0, np.max(np.abs(yb)))
+        assert np.max(np.abs(a.h_ - b.h_)) <= 1e-12
+        if t == 150:
+            c = pickle.loads(pickle.dumps(a))
+            assert c.compiled and c.filter.t == 151
+    assert a.filter.t == b.filter.t == len(x)
+    assert abs(a.filter.log_norm_ - b.filter.log_norm_) <= 1e-10 * abs(b.filter.log_norm_)
+    rest = np.array([c.step(xt) for xt in x[151:]])
+    a.reset()
+    for xt in x[:151]:
+        a.step(xt)
+    np.testing.assert_array_equal(np.array([a.step(xt) for xt in x[151:]]), rest)
+    # the JAX backend's tick (numpy densities and regression, the JAX step)
+    j = HSMM.from_params(m.params_, m.max_duration_, backend="jax").online_regressor(dims, outs)
+    a.reset()
+    assert not j.compiled
+    for xt in x[:40]:
+        np.testing.assert_allclose(a.step(xt), j.step(xt), rtol=1e-11, atol=1e-12)
+    # bad inputs: named, nothing advanced
+    t0 = a.filter.t
+    bad = x[0][dims].copy()
+    bad[-1] = np.nan
+    with pytest.raises(ValueError, match=f"column {len(dims) - 1} is nan"):
+        a.step(bad)
+    with pytest.raises(ValueError, match="x_t: has 7 values"):
+        a.step(np.zeros(7))
+    assert a.filter.t == t0
+    np.testing.assert_allclose(a.step(x[40].astype(np.float32)), j.step(x[40]), atol=1e-5)
+
+
+@pytest.mark.skipif(
+    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+    reason="the compiled HSMM kernel is not built",
+)
+def test_compiled_regressor_tick_raises_when_the_filter_is_lost():
+    """One state that must end within 4 samples and cannot follow itself: the 5th tick has no
+    mass left; the compiled tick raises FilterLostError as the filter does."""
+    from hsmmgmr.models import FilterLostError
+
+    p = HSMMParams(
+        init=np.array([1.0]),
+        trans=np.zeros((1, 1)),
+        dur_mean=np.array([2.0]),
+        dur_var=np.array([1.0]),
+        means=np.zeros((1, 2)),
+        covs=np.array([[[1.0, 0.5], [0.5, 1.0]]]),
+    )
+    r = HSMM.from_params(p, max_duration=4).online_regressor([0], [1])
+    assert r.compiled
+    for t in range(4):
+        np.testing.assert_allclose(r.step([0.2 * t]), [0.1 * t], atol=1e-14)  # 0.5 x
+    with pytest.raises(FilterLostError, match="tick 4"):
+        r.step([0.0])
+
+
+@pytest.mark.skipif(
+    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+    reason="the compiled HSMM kernel is not built",
+)
 def test_compiled_forward_is_the_online_path_and_follows_parameter_changes():
     """backend "ffi": forward(x) runs the online filter's densities and ForwardStep over the
     sequence in one call; it equals the batch JAX pass (1e-12, T = 400, d_max > block) and its

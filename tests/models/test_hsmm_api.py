@@ -300,7 +300,7 @@ def test_online_regressor_group_equals_members(recovered):
     x = data[1]
     solo = [m.online_regressor([0], [1]), true.online_regressor([0], [1])]
     grp = OnlineRegressorGroup([m.online_regressor([0], [1]), true.online_regressor([0], [1])])
-    assert grp.stacked
+    assert grp.compiled or grp.stacked
     for xt in x:
         ys = grp.step(xt)
         for r, yg in zip(solo, ys, strict=True):
@@ -348,17 +348,18 @@ def test_no_mass_left_raises_instead_of_returning_nan():
 
 
 def test_online_regressor_group_stacks_members_of_different_sizes(recovered):
-    """As in the button study (K = 15 and 20): members with different K run
-    stacked and give each member's own outputs and weights (1e-12); members reading other
-    input dims are refused."""
+    """As in the button study (K = 15 and 20): members with different K, stacked on the JAX
+    backend, give each member's own outputs and weights (1e-12; here against the compiled
+    members where the kernel is built); members reading other input dims are refused."""
     from hsmmgmr.models import OnlineRegressorGroup
 
     true, m, data, _ = recovered
     big = HSMM(n_states=5, max_duration=60, seed=3).fit(data, n_iter=5)
-    x = data[1]
+    x = data[1][:60]
     solo = [m.online_regressor([0], [1]), big.online_regressor([0], [1])]
-    grp = OnlineRegressorGroup([m.online_regressor([0], [1]), big.online_regressor([0], [1])])
-    assert grp.stacked
+    on_jax = [HSMM.from_params(a.params_, 60, backend="jax") for a in (m, big)]
+    grp = OnlineRegressorGroup([a.online_regressor([0], [1]) for a in on_jax])
+    assert grp.stacked and not grp.compiled
     for xt in x:
         ys = grp.step(xt)
         for k, (r, yg) in enumerate(zip(solo, ys, strict=True)):

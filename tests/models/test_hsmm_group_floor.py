@@ -11,23 +11,36 @@ from hsmmgmr.models._jax import x64
 from hsmmgmr.models.gmr import conditional_factors, mixture_regression
 from tests.models._ref_hsmm import brute_force_filtered, random_params
 
-
 # ------------------------------------------------------------------------------------------
 # OnlineRegressorGroup: stacked filters = P(s_t | x_1..x_t) by enumeration
 # ------------------------------------------------------------------------------------------
+_BACKENDS = [
+    "jax",
+    pytest.param(
+        "ffi",
+        marks=pytest.mark.skipif(
+            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+            reason="the compiled HSMM kernel is not built",
+        ),
+    ),
+]
+
+
+@pytest.mark.parametrize("backend", _BACKENDS)
 @pytest.mark.parametrize(
     "K,D,d_max,T,in_dims,out_dims",
     [(2, 2, 3, 7, [0], [1]), (3, 3, 4, 6, [0, 2], [1]), (2, 3, 5, 8, [1], [0, 2])],
 )
-def test_group_h_equals_brute_force(K, D, d_max, T, in_dims, out_dims):
-    """Two models with equal K, d_max (stacked path): each row of ``h_`` is the right-censored
-    brute-force filter of its model on the input dims (1e-9), and each output is GMR (eq. 20)
-    weighed by that h."""
+def test_group_h_equals_brute_force(K, D, d_max, T, in_dims, out_dims, backend):
+    """Two models with equal K, d_max: each row of ``h_`` is the right-censored brute-force
+    filter of its model on the input dims (1e-9), and each output is GMR (eq. 20) weighed by
+    that h; on the JAX backend through the stacked densities, on the compiled one through each
+    member's compiled tick."""
     rng = np.random.default_rng(1000 + 100 * K + 10 * D + d_max)
     pars = [random_params(rng, K, D, d_max) for _ in range(2)]
-    models = [HSMM.from_params(HSMMParams(*p), d_max) for p in pars]
+    models = [HSMM.from_params(HSMMParams(*p), d_max, backend=backend) for p in pars]
     grp = OnlineRegressorGroup([m.online_regressor(in_dims, out_dims) for m in models])
-    assert grp.stacked
+    assert grp.compiled if backend == "ffi" else grp.stacked
     x = rng.normal(0, 1, (T, D))
     xin = x[:, in_dims]
     refs, ys = [], []
