@@ -34,14 +34,15 @@ import warnings
 
 import numpy as np
 
-# The last ratio measured with dynamax installed (printed when dynamax is not importable):
-# python -m benchmarks.hsmm, both in one run; see docs/performance.md.
 K_STIFFNESS = 20  # states of the button study's stiffness model (its motion model has 15)
 
+# The last ratio measured with dynamax installed (printed when dynamax is not importable):
+# python -m benchmarks.hsmm, both in one run; see docs/performance.md (fourth round; on the
+# Intel VM of the third round it was 10.64 / 16.79 ms).
 LAST_DYNAMAX = {
-    "date": "2026-12-16 19:38, idle VM, kernel without exact zeros",
-    "hsmm_em_ms": 10.64,
-    "dynamax_em_ms": 16.79,
+    "date": "2026-12-22 10:21, idle AMD EPYC VM, commit 83801d3",
+    "hsmm_em_ms": 12.50,
+    "dynamax_em_ms": 16.80,
 }
 
 

@@ -38,6 +38,7 @@ stiffness would make the controller unstable. The clip is applied to every condi
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -61,6 +62,13 @@ __all__ = [
 ]
 
 CONDITIONS = ("1", "2a", "2b", "3", "4", "high")
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """``np.all(np.isfinite(a))`` at a third of its cost per control tick: a sum is finite only
+    if every term is (NaN and inf propagate); a sum of finite values that overflows falls
+    through to the exact test."""
+    return math.isfinite(np.add.reduce(a, axis=None)) or bool(np.all(np.isfinite(a)))
 
 
 class OnlineGMRGroup:
@@ -311,7 +319,7 @@ class ImpedancePolicy:
         q = np.asarray(q, dtype=np.float64)
         t = float(t)
         J = self.skill.n_joints_
-        if q.shape != (J,) or not np.all(np.isfinite(q)):
+        if q.shape != (J,) or not _all_finite(q):
             raise ValueError(f"q must be a finite ({J},) vector, got {q!r}")
         dt = self.skill.dt_
         if self._t_last is None:
@@ -364,13 +372,13 @@ class ImpedancePolicy:
             # A measured pose far from every demonstration can underflow the forward variable
             # (the filter then has no valid state); stop the reference and keep the last
             # stiffness instead of commanding NaN. Counted in n_invalid_.
-            if not np.all(np.isfinite(dq_star)):
+            if not _all_finite(dq_star):
                 dq_star = np.zeros(J)
                 self.n_invalid_ += 1
             if self._dq_lim is not None and np.any(np.abs(dq_star) > self._dq_lim):
                 dq_star = np.clip(dq_star, -self._dq_lim, self._dq_lim)
                 self.n_clipped_ += 1
-            if not np.all(np.isfinite(k)):
+            if not _all_finite(k):
                 k = self._k if self._k is not None else 0.5 * (self.k_lo + self.k_hi)
                 self.n_invalid_ += 1
             k = np.clip(k, self.k_lo, self.k_hi)
@@ -571,7 +579,7 @@ def reproduce_kinematic(
     skill.check_fitted()
     q = np.asarray(q0, dtype=np.float64).copy()
     J = skill.n_joints_
-    if q.shape != (J,) or not np.all(np.isfinite(q)):
+    if q.shape != (J,) or not _all_finite(q):
         raise ValueError(f"q0 must be {J} finite joint angles, got {q0!r}")
     if duration is None:
         duration = float(np.max(skill.durations_))

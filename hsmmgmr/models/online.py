@@ -463,6 +463,7 @@ class OnlineRegressorGroup:
                 )
         self.regressors = regs
         self.compiled = all(r.compiled for r in regs)
+        self._same_k = len({f.n_states for f in fs}) == 1  # h_: one (n, K) array or a list
         self.stacked = len(regs) > 1 and not self.compiled
         self.h_: np.ndarray | list[np.ndarray] | None = None
         if not self.stacked:
@@ -503,8 +504,7 @@ class OnlineRegressorGroup:
             x = np.ascontiguousarray(x, dtype=np.float64)  # once for all members
             out = [r.step(x) for r in self.regressors]
             hs = [r.h_ for r in self.regressors]
-            # (n, K) when the members share K, else a list of (K_i,) arrays
-            self.h_ = np.stack(hs) if len({h.shape for h in hs}) == 1 else hs
+            self.h_ = np.stack(hs) if self._same_k else hs
             return out
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         x = self._filters[0].inputs(x) if x.size != self._Din else _finite_input(x)
