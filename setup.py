@@ -62,6 +62,8 @@ class OptionalBuildExt(build_ext):
                 # -ffp-contract=off: no fused multiply-add, the operations round as numpy's
                 ext.extra_compile_args = ["-std=c++17", "-O3", "-fopenmp-simd", "-ffp-contract=off"]
                 ext.extra_compile_args += ["-fvisibility=hidden", "-Wno-attributes", "-g0"]
+                ext.extra_compile_args += ["-pthread"]  # std::thread in the HSMM kernel
+                ext.extra_link_args = [*ext.extra_link_args, "-pthread"]
                 # jaxlib's headers as system headers: their warnings are not ours
                 for inc in ext.include_dirs:
                     ext.extra_compile_args += ["-isystem", inc]

@@ -8,8 +8,11 @@ K = 15, d_max = 167:
   kernels), interleaved in one run: compile time of the EM kernel (first call minus a
   steady-state call), best and median steady-state time of one EM iteration, time of
   ``forward`` over T = 1000 and its first call,
+* the compiled EM iteration again with the demonstrations split over 2 threads
+  (``hsmmgmr.models.set_num_threads(2)``; the default is 1), when the machine has 2 CPUs,
 * dynamax's plain-HMM EM (``GaussianHMM``, full covariances, float64) on the same data in the
-  same run when dynamax is importable, and the ratio HSMM EM / dynamax EM (target <= 0.7);
+  same run when dynamax is importable, and the ratio HSMM EM / dynamax EM (target <= 0.7) for
+  each of the above;
   without dynamax the last measured ratio is printed, marked as such,
 * median / p99 latency of one online control tick: filter step + GMR for BOTH models of the
   method (model 1 on [q, dq] with K = 15, model 2 on [q, k] with K = 20, as in the button
@@ -113,13 +116,14 @@ def _pad(demos, d_max: int):
 def em_timings(demos, K: int, d_max: int, backends, n_rep: int) -> dict:
     """Wall time of one EM iteration (``_hsmm_ops.em_step``) per backend, interleaved.
 
+    A backend ``"ffi/Nt"`` is the compiled one with ``set_num_threads(N)`` for its calls.
     Start: the model after one EM iteration from its own initialisation (k-means, seed 0).
     Returns {backend: {"first": s, "min": s, "median": s}}.
     """
     import jax
     import jax.numpy as jnp
 
-    from hsmmgmr.models import HSMM, HSMMParams
+    from hsmmgmr.models import HSMM, HSMMParams, _ffi
     from hsmmgmr.models import _hsmm_ops as ops
     from hsmmgmr.models._jax import x64
 
@@ -129,18 +133,29 @@ def em_timings(demos, K: int, d_max: int, backends, n_rep: int) -> dict:
     Z, L = _pad(demos, d_max)
     reg = 1e-6 * np.var(np.concatenate(demos), axis=0)
     out = {b: {"times": []} for b in backends}
+    threads0 = _ffi.get_num_threads()
+
+    def call(b):
+        name, _, nt = b.partition("/")
+        if name == "ffi":
+            _ffi.set_num_threads(int(nt[:-1]) if nt else threads0)
+        return ops.em_step(p0, Zj, Lj, Rj, V, d_max=d_max, backend=name)
+
     with x64():
         p0 = HSMMParams(*(jnp.asarray(a) for a in start))
         Zj, Lj, Rj, V = jnp.asarray(Z), jnp.asarray(L), jnp.asarray(reg), jnp.asarray(1.0)
-        for b in backends:
-            t0 = time.perf_counter()
-            jax.block_until_ready(ops.em_step(p0, Zj, Lj, Rj, V, d_max=d_max, backend=b))
-            out[b]["first"] = time.perf_counter() - t0
-        for _ in range(n_rep):
+        try:
             for b in backends:
                 t0 = time.perf_counter()
-                jax.block_until_ready(ops.em_step(p0, Zj, Lj, Rj, V, d_max=d_max, backend=b))
-                out[b]["times"].append(time.perf_counter() - t0)
+                jax.block_until_ready(call(b))
+                out[b]["first"] = time.perf_counter() - t0
+            for _ in range(n_rep):
+                for b in backends:
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(call(b))
+                    out[b]["times"].append(time.perf_counter() - t0)
+        finally:
+            _ffi.set_num_threads(threads0)
     for b in backends:
         t = out[b].pop("times")
         out[b]["min"], out[b]["median"] = float(np.min(t)), float(np.median(t))
@@ -267,7 +282,11 @@ def main(argv=None) -> int:
     backends = ["ffi", "jax"] if _ffi.available() else ["jax"]
 
     # --- EM: compile + steady state, backends interleaved ------------------------------------
-    em = em_timings(demos1, K, d_max, backends, n_rep)
+    # the compiled passes with the demonstrations split over 2 threads (set_num_threads; the
+    # default is 1), interleaved with the others: worth it on real cores, not on SMT siblings
+    n_thr = min(2, os.cpu_count() or 1)
+    threaded = [f"ffi/{n_thr}t"] if "ffi" in backends and n_thr > 1 else []
+    em = em_timings(demos1, K, d_max, backends + threaded, n_rep)
     for b in backends:
         rows.append(
             (
@@ -283,10 +302,13 @@ def main(argv=None) -> int:
     if kern is not None:
         for name, v in kern.items():
             rows.append((f"[ffi] {name} custom call alone, 6 demos (min)", v * 1e3, "ms", ""))
+    for b in threaded:
+        rows.append((f"[{b}] EM iteration (min wall)", em[b]["min"] * 1e3, "ms", ""))
+        rows.append((f"[{b}] EM iteration (median wall)", em[b]["median"] * 1e3, "ms", ""))
     dyn = dynamax_em_time(demos1, K, n_rep)
     if dyn is not None:
         rows.append(("dynamax GaussianHMM EM iteration (min wall, f64)", dyn * 1e3, "ms", ""))
-        for b in backends:
+        for b in backends + threaded:
             rows.append(
                 (f"[{b}] HSMM EM / dynamax EM (same run)", em[b]["min"] / dyn, "", "<= 0.7")
             )

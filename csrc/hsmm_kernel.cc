@@ -25,10 +25,12 @@
 // into the next step's emission factor.
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <thread>
 #include <vector>
 
 #if defined(__SSE2__) || defined(_M_X64)
@@ -46,6 +48,15 @@ namespace {
 
 constexpr double kClip = 700.0;  // as _CLIP in _hsmm_ops.py: exp(700) ~ 1e304 stays finite
 constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Threads of one batch call (hsmmgmr.models.set_num_threads; 1 by default): the demonstrations
+// are split into contiguous blocks, one per thread. Each demonstration's recursion is the same
+// sequential loop whatever the split, into its own output rows: the same bits for any count.
+std::atomic<int> g_threads{1};
+
+int KernelThreads(int64_t n) {
+  return static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(g_threads.load(), n)));
+}
 
 // Every entry point computes with subnormals flushed to zero (FTZ and DAZ on x86), the mode
 // XLA:CPU runs custom calls in: the online step and the batch pass then give the same bits
@@ -480,22 +491,31 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
   const int64_t K = sh.K, Dm = sh.Dm, T = sh.T, M = sh.M;
   if (static_cast<int64_t>(cont.element_count()) != sh.nb * (Dm - 1) * K)
     return ffi::Error::InvalidArgument("hsmm forward: cont must be (..., d_max - 1, K)");
-  std::vector<double> haz(K * Dm), cbuf(K * Dm), rbuf(2 * K * Dm), V(K * Dm), work(4 * K);
-  std::vector<Ring> rings(K);
-  FwdState st{rbuf.data(), rings.data(), V.data(), work.data()};
+  std::vector<double> haz(K * Dm), cbuf(K * Dm);
   FwdTables tb;
+  const int nt = KernelThreads(M);
   for (int64_t b = 0; b < sh.nb; ++b) {
     StateMajor(hazard.typed_data() + b * Dm * K, Dm, K, haz.data());
     if (Dm > 1) StateMajor(cont.typed_data() + b * (Dm - 1) * K, Dm - 1, K, cbuf.data());
     MakeFwdTables(haz.data(), cbuf.data(), K, Dm, &tb);
     const double* in = init.typed_data() + b * K;
     const double* A = trans.typed_data() + b * K * K;
-    for (int64_t m = 0; m < M; ++m) {
-      const int64_t dm = b * M + m;
-      ForwardOne(logb.typed_data() + dm * T * K, in, A, tb, T, K, Dm,
-                 alpha->typed_data() + dm * T * K, ell->typed_data() + dm * T,
-                 occ->typed_data() + dm * T * K, &st);
-    }
+    auto run = [&](int64_t m0, int64_t m1) {
+      FlushDenormals ftz_here;  // a new thread starts without the flush
+      std::vector<double> rbuf(2 * K * Dm), V(K * Dm), work(4 * K);
+      std::vector<Ring> rings(K);
+      FwdState st{rbuf.data(), rings.data(), V.data(), work.data()};
+      for (int64_t m = m0; m < m1; ++m) {
+        const int64_t dm = b * M + m;
+        ForwardOne(logb.typed_data() + dm * T * K, in, A, tb, T, K, Dm,
+                   alpha->typed_data() + dm * T * K, ell->typed_data() + dm * T,
+                   occ->typed_data() + dm * T * K, &st);
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nt; ++k) pool.emplace_back(run, k * M / nt, (k + 1) * M / nt);
+    run(0, M / nt);
+    for (auto& th : pool) th.join();
   }
   return ffi::Error::Success();
 }
@@ -668,10 +688,9 @@ ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> length
       alpha.element_count() != logb.element_count() ||
       static_cast<int64_t>(ell.element_count()) != sh.nb * M * T)
     return ffi::Error::InvalidArgument("hsmm backward: lengths/alpha/ell do not match logb");
-  std::vector<double> p(K * Dm), pd(K * Dm), pd2(K * Dm), rbuf(2 * K * Dm), umax(K),
-      endat(T * K), work(5 * K);
+  std::vector<double> p(K * Dm), pd(K * Dm), pd2(K * Dm);
   std::vector<int64_t> cap(K);
-  std::vector<Ring> rings(K);
+  const int nt = KernelThreads(M);
   for (int64_t b = 0; b < sh.nb; ++b) {
     StateMajor(pmf.typed_data() + b * Dm * K, Dm, K, p.data());
     for (int64_t i = 0; i < K; ++i) {
@@ -684,15 +703,24 @@ ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> length
     }
     const double* in = init.typed_data() + b * K;
     const double* A = trans.typed_data() + b * K * K;
-    for (int64_t m = 0; m < M; ++m) {
-      const int64_t dm = b * M + m;
-      BackwardOne(logb.typed_data() + dm * T * K, lengths.typed_data()[dm],
-                  alpha.typed_data() + dm * T * K, ell.typed_data() + dm * T, in, A, p.data(),
-                  pd.data(), pd2.data(), cap.data(), T, K, Dm, logL->typed_data() + dm,
-                  gamma->typed_data() + dm * T * K, u0->typed_data() + dm * K,
-                  xi->typed_data() + dm * K * K, dur->typed_data() + dm * 3 * K, rbuf.data(),
-                  rings.data(), umax.data(), endat.data(), work.data());
-    }
+    auto run = [&](int64_t m0, int64_t m1) {
+      FlushDenormals ftz_here;
+      std::vector<double> rbuf(2 * K * Dm), umax(K), endat(T * K), work(5 * K);
+      std::vector<Ring> rings(K);
+      for (int64_t m = m0; m < m1; ++m) {
+        const int64_t dm = b * M + m;
+        BackwardOne(logb.typed_data() + dm * T * K, lengths.typed_data()[dm],
+                    alpha.typed_data() + dm * T * K, ell.typed_data() + dm * T, in, A, p.data(),
+                    pd.data(), pd2.data(), cap.data(), T, K, Dm, logL->typed_data() + dm,
+                    gamma->typed_data() + dm * T * K, u0->typed_data() + dm * K,
+                    xi->typed_data() + dm * K * K, dur->typed_data() + dm * 3 * K, rbuf.data(),
+                    rings.data(), umax.data(), endat.data(), work.data());
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nt; ++k) pool.emplace_back(run, k * M / nt, (k + 1) * M / nt);
+    run(0, M / nt);
+    for (auto& th : pool) th.join();
   }
   return ffi::Error::Success();
 }
@@ -1122,6 +1150,19 @@ static PyObject* OnlineRegress(PyObject*, PyObject* const* args, Py_ssize_t narg
   return PyFloat_FromDouble(so > 0.0 ? ell : -kInf);
 }
 
+static PyObject* SetThreads(PyObject*, PyObject* arg) {
+  const long n = PyLong_AsLong(arg);
+  if (n == -1 && PyErr_Occurred()) return nullptr;
+  if (n < 1) {
+    PyErr_SetString(PyExc_ValueError, "set_threads: n must be >= 1");
+    return nullptr;
+  }
+  g_threads.store(static_cast<int>(std::min<long>(n, 1024)));
+  Py_RETURN_NONE;
+}
+
+static PyObject* GetThreads(PyObject*, PyObject*) { return PyLong_FromLong(g_threads.load()); }
+
 static PyObject* Handlers(PyObject*, PyObject*) {
   PyObject* d = PyDict_New();
   if (d == nullptr) return nullptr;
@@ -1147,6 +1188,8 @@ static PyObject* BuildInfo(PyObject*, PyObject*) {
 static PyMethodDef kMethods[] = {
     {"handlers", Handlers, METH_NOARGS, "dict: target name -> PyCapsule of the FFI handler"},
     {"build_info", BuildInfo, METH_NOARGS, "dict: jaxlib / XLA FFI API version at build time"},
+    {"set_threads", SetThreads, METH_O, "set_threads(n): threads of a batch call (>= 1)"},
+    {"get_threads", GetThreads, METH_NOARGS, "threads of a batch call"},
     {"online_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineNew)),
      METH_FASTCALL, "online_new(K, d_max, init, trans, hazard, cont) -> state"},
     {"online_reset", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineReset)),

@@ -2,6 +2,7 @@
 sEMG velocity decoders (seed 003), the GPOMDP learner (seed 002)."""
 
 from hsmmgmr.exceptions import ConvergenceWarning, NotFittedError
+from hsmmgmr.models._ffi import get_num_threads, set_num_threads
 from hsmmgmr.models._viterbi import Segmentation
 from hsmmgmr.models.decoder import LinearDecoder, MLPDecoder
 from hsmmgmr.models.gmm import GMM
@@ -27,4 +28,6 @@ __all__ = [
     "LinearDecoder",
     "MLPDecoder",
     "Segmentation",
+    "get_num_threads",
+    "set_num_threads",
 ]

@@ -11,6 +11,12 @@ the first use turns the extension off (the pure-JAX kernels then run everywhere)
 explicit demonstration axis ``M`` and ``vmap_method="broadcast_all"`` (under :func:`jax.vmap`
 every operand gets the batch axes in front, and the kernel loops over them). Both need float64
 operands (:func:`hsmmgmr.models._jax.x64`) and run on CPU only.
+
+:func:`set_num_threads` sets how many threads one batch call splits its demonstrations over
+(process-wide, like ``OPENBLAS_NUM_THREADS``; the environment variable ``HSMMGMR_NUM_THREADS``
+sets it at the first use). The default is 1: on VMs whose vCPUs are SMT siblings two threads
+were slower, and the studies run one worker process per core. The results are the same bits
+for any count.
 """
 
 from __future__ import annotations
@@ -24,6 +30,46 @@ import numpy as np
 
 _TARGETS = ("hsmmgmr_hsmm_forward", "hsmmgmr_hsmm_backward")
 _state: tuple[bool, str] | None = None
+_ENV_THREADS = "HSMMGMR_NUM_THREADS"
+_threads: int | None = None  # None: not set yet (the environment's value at the first use)
+
+
+def _positive_threads(n, what: str) -> int:
+    if isinstance(n, str) and what == _ENV_THREADS:
+        v = int(n.strip()) if n.strip().isdigit() else 0
+    elif isinstance(n, (int, np.integer)) and not isinstance(n, bool):
+        v = int(n)
+    else:
+        v = 0
+    if v < 1:
+        raise ValueError(
+            f"{what}={n!r}: expected a positive integer (threads of the compiled HSMM kernel's "
+            "batch passes; 1 is the default)"
+        )
+    return v
+
+
+def get_num_threads() -> int:
+    """Threads one batch call of the compiled kernel uses (``fit``, ``log_likelihood``,
+    ``predict_proba`` over several demonstrations); 1 unless :func:`set_num_threads` or
+    ``HSMMGMR_NUM_THREADS`` says otherwise."""
+    global _threads
+    if _threads is None:
+        env = os.environ.get(_ENV_THREADS, "")
+        _threads = 1 if env == "" else _positive_threads(env, _ENV_THREADS)
+    return _threads
+
+
+def set_num_threads(n: int) -> None:
+    """Split the demonstrations of every batch call of the compiled kernel over ``n`` threads
+    (process-wide; the same results for any ``n``). ValueError unless ``n`` is an integer
+    >= 1. Without the compiled kernel the setting is kept and has no effect."""
+    global _threads
+    _threads = _positive_threads(n, "n")
+    if _state is not None and _state[0]:
+        from hsmmgmr.models import _hsmm_kernel
+
+        _hsmm_kernel.set_threads(_threads)
 
 
 def _smoke_test() -> str:
@@ -92,6 +138,8 @@ def _load() -> tuple[bool, str]:
         running = importlib.metadata.version("jaxlib")
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover
         running = "unknown"
+    if hasattr(_hsmm_kernel, "set_threads"):  # a bad HSMMGMR_NUM_THREADS raises here, each time
+        _hsmm_kernel.set_threads(get_num_threads())
     _state = (True, "")
     if built != running:
         try:

@@ -316,6 +316,67 @@ def test_vmap_over_batches_and_parameters(ffi_built):
             np.testing.assert_allclose(np.asarray(g)[k], np.asarray(r), rtol=1e-13, atol=1e-300)
 
 
+@pytest.fixture
+def threads_restored():
+    before = _ffi.get_num_threads()
+    yield
+    _ffi.set_num_threads(before)
+
+
+def test_threads_give_the_same_bits(ffi_built, threads_restored):
+    """set_num_threads splits a batch call's demonstrations over threads: the E-step and the
+    log-likelihood (also vmapped) are the same bits for 1, 2 and 3 threads (5 demonstrations
+    of different lengths: uneven blocks), and so is a whole fit; bad counts are refused."""
+    rng = np.random.default_rng(8)
+    K, D, d_max = 6, 3, 40
+    par = random_params(rng, K, D, d_max)
+    Z, L = _padded(rng, [96, 70, 64, 41, 80], D, d_max)
+    demos = random_sampling_model(rng, 4, 2, 30, (5, 15), (2, 20)).sample(5, rng=3, length=90)[0]
+    outs, fits = {}, {}
+    for n in (1, 2, 3):
+        _ffi.set_num_threads(n)
+        assert _ffi.get_num_threads() == n and _ffi.kernel().get_threads() == n
+        with x64():
+            p, Zj, Lj = _jparams(par), jnp.asarray(Z), jnp.asarray(L)
+            est = ops.estep(p, Zj, Lj, d_max=d_max, backend="ffi")
+            over = jax.vmap(lambda z, p=p, Lj=Lj: ops.loglik(p, z, Lj, d_max=d_max, backend="ffi"))
+            outs[n] = [np.asarray(a) for a in est] + [np.asarray(over(jnp.stack([Zj, 0.5 * Zj])))]
+        fits[n] = HSMM(n_states=4, max_duration=30, backend="ffi").fit(demos, n_iter=8).params_
+    for n in (2, 3):
+        for a, b in zip(outs[1], outs[n], strict=True):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(fits[1], fits[n], strict=True):
+            np.testing.assert_array_equal(a, b)
+    for bad in (0, -2, 1.5, "2", True):
+        with pytest.raises(ValueError, match="positive integer"):
+            _ffi.set_num_threads(bad)
+    assert _ffi.get_num_threads() == 3  # unchanged by the refused calls
+
+
+def test_threads_from_the_environment():
+    """HSMMGMR_NUM_THREADS sets the count at the first use; a bad value is a ValueError that
+    names the variable, at every use."""
+    code = """
+from hsmmgmr.models import _ffi
+try:
+    print(_ffi.available(), _ffi.get_num_threads(), _ffi.kernel().get_threads())
+except ValueError as exc:
+    print("ValueError", exc)
+"""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    outs = []
+    for value in ("2", "two"):
+        env = dict(os.environ, HSMMGMR_NUM_THREADS=value, JAX_PLATFORMS="cpu")
+        env.pop("HSMMGMR_DISABLE_FFI", None)
+        res = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root
+        )
+        assert res.returncode == 0, res.stderr
+        outs.append(res.stdout.strip())
+    assert outs[0] == ("True 2 2" if _ffi.available() else outs[0])
+    assert outs[1].startswith("ValueError HSMMGMR_NUM_THREADS='two'")
+
+
 def test_wrappers_refuse_float32(ffi_built):
     lb = jnp.zeros((1, 4, 2), dtype=jnp.float32)
     t = jnp.ones((2,), dtype=jnp.float32)
