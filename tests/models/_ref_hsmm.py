@@ -23,9 +23,22 @@ import itertools
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from jax import lax
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
+
+# the kernel backends a test runs on: "ffi" only where the compiled kernel is built
+BACKENDS = [
+    "jax",
+    pytest.param(
+        "ffi",
+        marks=pytest.mark.skipif(
+            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+            reason="the compiled HSMM kernel is not built",
+        ),
+    ),
+]
 
 
 def duration_log_pmf(mu, var, d_max):

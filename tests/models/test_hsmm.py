@@ -14,6 +14,7 @@ from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._jax import x64
 from hsmmgmr.models.hsmm import _pad
 from tests.models._ref_hsmm import (
+    BACKENDS,
     brute_force_filtered,
     brute_force_loglik,
     forward_scan,
@@ -179,19 +180,7 @@ def test_forward_equals_naive_method_section4():
     np.testing.assert_allclose(m.forward(x[:, dims], dims), h, atol=0)
 
 
-_BACKENDS = [
-    "jax",
-    pytest.param(
-        "ffi",
-        marks=pytest.mark.skipif(
-            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-            reason="the compiled HSMM kernel is not built",
-        ),
-    ),
-]
-
-
-@pytest.mark.parametrize("backend", _BACKENDS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("K,D,d_max,T", [(2, 1, 3, 7), (3, 2, 4, 6), (2, 2, 6, 8)])
 def test_forward_equals_brute_force_right_censored(K, D, d_max, T, backend):
     """h_t = P(s_t | x_1..x_t) from enumerating every right-censored segmentation of 1..t,
@@ -209,7 +198,7 @@ def test_forward_equals_brute_force_right_censored(K, D, d_max, T, backend):
     np.testing.assert_allclose(np.array([f.step(xt) for xt in x]), ref, rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("backend", _BACKENDS)
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_filter_step_equals_forward_whole_trajectory(backend):
     """Online filter (one tick at a time) = batch forward to 1e-12 over T = 400, on each
     backend, and the online ticks of the two backends agree."""
@@ -231,7 +220,7 @@ def test_filter_step_equals_forward_whole_trajectory(backend):
     assert np.isfinite(f.log_norm_)
 
 
-@pytest.mark.parametrize("backend", _BACKENDS)
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_filter_pickled_mid_sequence_continues_exactly(backend):
     """A filter pickled after 150 ticks (a policy sent to a worker process) continues the
     sequence bit for bit; unpickled twice, the copies are independent."""
@@ -308,31 +297,6 @@ def test_compiled_regressor_tick_equals_the_numpy_tick(K, dims, outs):
         a.step(np.zeros(7))
     assert a.filter.t == t0
     np.testing.assert_allclose(a.step(x[40].astype(np.float32)), j.step(x[40]), atol=1e-5)
-
-
-@pytest.mark.skipif(
-    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-    reason="the compiled HSMM kernel is not built",
-)
-def test_compiled_regressor_tick_raises_when_the_filter_is_lost():
-    """One state that must end within 4 samples and cannot follow itself: the 5th tick has no
-    mass left; the compiled tick raises FilterLostError as the filter does."""
-    from hsmmgmr.models import FilterLostError
-
-    p = HSMMParams(
-        init=np.array([1.0]),
-        trans=np.zeros((1, 1)),
-        dur_mean=np.array([2.0]),
-        dur_var=np.array([1.0]),
-        means=np.zeros((1, 2)),
-        covs=np.array([[[1.0, 0.5], [0.5, 1.0]]]),
-    )
-    r = HSMM.from_params(p, max_duration=4).online_regressor([0], [1])
-    assert r.compiled
-    for t in range(4):
-        np.testing.assert_allclose(r.step([0.2 * t]), [0.1 * t], atol=1e-14)  # 0.5 x
-    with pytest.raises(FilterLostError, match="tick 4"):
-        r.step([0.0])
 
 
 @pytest.mark.skipif(

@@ -322,6 +322,8 @@ def test_kmeans_init_is_seeded_and_recovers(recovered):
 
 
 def test_no_mass_left_raises_instead_of_returning_nan():
+    from hsmmgmr.models import FilterLostError
+
     # One state with zero self-transition and d_max = 4: a sequence of 6 samples cannot be
     # explained (every segmentation needs a 2nd segment), so the forward variable loses all mass.
     p = HSMMParams(
@@ -345,6 +347,12 @@ def test_no_mass_left_raises_instead_of_returning_nan():
         f.step(x[4])
     f.reset()
     np.testing.assert_allclose(f.step(x[0]), 1.0)
+    # the regressor's tick (one compiled call where the kernel is built) raises the same way
+    r = m.online_regressor([0], [1])
+    for t in range(4):
+        np.testing.assert_allclose(r.step(x[t, :1]), [0.0], atol=1e-15)
+    with pytest.raises(FilterLostError, match="tick 4"):
+        r.step(x[4, :1])
 
 
 def test_online_regressor_group_stacks_members_of_different_sizes(recovered):

@@ -9,24 +9,14 @@ from hsmmgmr.models import HSMM, HSMMParams, OnlineRegressorGroup
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._jax import x64
 from hsmmgmr.models.gmr import conditional_factors, mixture_regression
-from tests.models._ref_hsmm import brute_force_filtered, random_params
+from tests.models._ref_hsmm import BACKENDS, brute_force_filtered, random_params
 
 # ------------------------------------------------------------------------------------------
 # OnlineRegressorGroup: stacked filters = P(s_t | x_1..x_t) by enumeration
 # ------------------------------------------------------------------------------------------
-_BACKENDS = [
-    "jax",
-    pytest.param(
-        "ffi",
-        marks=pytest.mark.skipif(
-            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-            reason="the compiled HSMM kernel is not built",
-        ),
-    ),
-]
 
 
-@pytest.mark.parametrize("backend", _BACKENDS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(
     "K,D,d_max,T,in_dims,out_dims",
     [(2, 2, 3, 7, [0], [1]), (3, 3, 4, 6, [0, 2], [1]), (2, 3, 5, 8, [1], [0, 2])],
