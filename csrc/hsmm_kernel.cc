@@ -58,6 +58,15 @@ int KernelThreads(int64_t n) {
   return static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(g_threads.load(), n)));
 }
 
+// run(m0, m1) over the blocks [k M / nt, (k + 1) M / nt) of 0..M-1, block 0 on this thread.
+template <class F>
+void OverBlocks(int64_t M, int nt, const F& run) {
+  std::vector<std::thread> pool;
+  for (int k = 1; k < nt; ++k) pool.emplace_back(run, k * M / nt, (k + 1) * M / nt);
+  run(0, M / nt);
+  for (auto& th : pool) th.join();
+}
+
 // Every entry point computes with subnormals flushed to zero (FTZ and DAZ on x86), the mode
 // XLA:CPU runs custom calls in: the online step and the batch pass then give the same bits
 // (tested), and the entries that decay at the old end of a ring cost no microcode assists
@@ -512,10 +521,7 @@ ffi::Error ForwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::F64> init,
                    occ->typed_data() + dm * T * K, &st);
       }
     };
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nt; ++k) pool.emplace_back(run, k * M / nt, (k + 1) * M / nt);
-    run(0, M / nt);
-    for (auto& th : pool) th.join();
+    OverBlocks(M, nt, run);
   }
   return ffi::Error::Success();
 }
@@ -717,10 +723,7 @@ ffi::Error BackwardImpl(ffi::Buffer<ffi::F64> logb, ffi::Buffer<ffi::S32> length
                     rings.data(), umax.data(), endat.data(), work.data());
       }
     };
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nt; ++k) pool.emplace_back(run, k * M / nt, (k + 1) * M / nt);
-    run(0, M / nt);
-    for (auto& th : pool) th.join();
+    OverBlocks(M, nt, run);
   }
   return ffi::Error::Success();
 }
@@ -989,7 +992,7 @@ constexpr const char* kRegName = "hsmmgmr.models._hsmm_kernel.Regression";
 struct Regression {
   int64_t K = 0, Din = 0, Dout = 0, D = 0;  // D: the model's full row size
   std::vector<int64_t> dims;                 // (Din) the input columns of a full row
-  std::vector<double> centre, W, W_mu, cst, b, G, x, lb;
+  std::vector<double> centre, W, W_mu, cst, b, G, x, dx, lb;  // x, dx, lb: scratch
 };
 
 void RegressionFree(PyObject* cap) {
@@ -1058,6 +1061,7 @@ static PyObject* RegressionNew(PyObject*, PyObject* const* args, Py_ssize_t narg
     return nullptr;
   }
   r->x.assign(Din, 0.0);
+  r->dx.assign(Din, 0.0);
   r->lb.assign(K, 0.0);
   PyObject* cap = PyCapsule_New(r, kRegName, RegressionFree);
   if (cap == nullptr) delete r;
@@ -1107,13 +1111,7 @@ static PyObject* OnlineRegress(PyObject*, PyObject* const* args, Py_ssize_t narg
   double* h = static_cast<double*>(vh.buf);
   double* y = static_cast<double*>(vy.buf);
   // log N(x; mu_k, Sigma_k) = const_k - 0.5 |W_k (x - c) - W_k (mu_k - c)|^2
-  double dx[64];
-  std::vector<double> dxv;
-  double* d = dx;
-  if (Din > 64) {
-    dxv.resize(Din);
-    d = dxv.data();
-  }
+  double* d = r->dx.data();
   for (int64_t j = 0; j < Din; ++j) d[j] = x[j] - r->centre[j];
   const double* W = r->W.data();
   for (int64_t k = 0; k < K; ++k) {
@@ -1153,11 +1151,11 @@ static PyObject* OnlineRegress(PyObject*, PyObject* const* args, Py_ssize_t narg
 static PyObject* SetThreads(PyObject*, PyObject* arg) {
   const long n = PyLong_AsLong(arg);
   if (n == -1 && PyErr_Occurred()) return nullptr;
-  if (n < 1) {
-    PyErr_SetString(PyExc_ValueError, "set_threads: n must be >= 1");
+  if (n < 1 || n > std::numeric_limits<int>::max()) {
+    PyErr_SetString(PyExc_ValueError, "set_threads: n must be a positive int");
     return nullptr;
   }
-  g_threads.store(static_cast<int>(std::min<long>(n, 1024)));
+  g_threads.store(static_cast<int>(n));
   Py_RETURN_NONE;
 }
 
