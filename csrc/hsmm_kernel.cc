@@ -944,6 +944,37 @@ static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) 
   return PyFloat_FromDouble(so > 0.0 ? ell : -kInf);
 }
 
+// online_predict(state, out (n K, written)): the predicted occupancy h_{t+tau|t}(i) =
+// P(s_{t+tau} = i | z_1..z_t), tau = 1..n (docs/method.md section 4): ForwardStep continued
+// with every log-emission 0 (no observation ahead) on a copy of the state, which is left as it
+// was. A row is all 0 where no state can go on (every segment has run out of d_max).
+static PyObject* OnlinePredict(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  FlushDenormals ftz;
+  Online* on = nargs == 2 ? GetOnline(args[0]) : nullptr;
+  if (on == nullptr) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_predict(state, out)");
+    return nullptr;
+  }
+  const int64_t K = on->K, Dm = on->Dm;
+  const Py_ssize_t n = PyObject_Length(args[1]);
+  if (n < 0) return nullptr;
+  Py_buffer vh;
+  if (!GetF64(args[1], n * K, true, "out", &vh)) return nullptr;
+  std::vector<double> rbuf(on->rbuf), V(on->V), work(on->work), a(K), o(K), lb(K, 0.0);
+  std::vector<Ring> rings(on->rings);
+  for (int64_t i = 0; i < K; ++i) rings[i].buf = rbuf.data() + i * 2 * Dm;
+  FwdState st{rbuf.data(), rings.data(), V.data(), work.data()};
+  double* h = static_cast<double*>(vh.buf);
+  for (Py_ssize_t t = 0; t < n; ++t) {
+    ForwardStep(lb.data(), on->trans.data(), on->tb, K, Dm, &st, a.data(), o.data());
+    double so = 0.0;
+    for (int64_t i = 0; i < K; ++i) so += o[i];
+    for (int64_t i = 0; i < K; ++i) h[t * K + i] = so > 0.0 ? o[i] / so : 0.0;
+  }
+  PyBuffer_Release(&vh);
+  Py_RETURN_NONE;
+}
+
 // online_run(state, lb (T K), h (T K, written)) -> number of rows filtered before the first
 // one that no state can explain (T when there is none): online_step over a whole sequence,
 // without a Python call per row (HSMM.forward). Rows from the lost one on are left as they
@@ -1194,6 +1225,8 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_reset(state): start a new sequence"},
     {"online_step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineStep)),
      METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
+    {"online_predict", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlinePredict)),
+     METH_FASTCALL, "online_predict(state, out (n, K)): predicted occupancy, state unchanged"},
     {"online_run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRun)),
      METH_FASTCALL, "online_run(state, lb (T, K), h (T, K)) -> rows filtered; writes h"},
     {"regression_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(RegressionNew)),

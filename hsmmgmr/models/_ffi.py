@@ -118,10 +118,10 @@ def _load() -> tuple[bool, str]:
             f"load ({exc}); reinstall with a C++17 compiler: pip install -e .",
         )
         return _state
-    if not hasattr(_hsmm_kernel, "online_step"):
+    if not hasattr(_hsmm_kernel, "online_predict"):
         _state = (
             False,
-            "the compiled HSMM kernel is from an older hsmmgmr (no online step); rebuild it: "
+            "the compiled HSMM kernel is from an older hsmmgmr (no online prediction); rebuild it: "
             "pip install -e .",
         )
         return _state

@@ -24,7 +24,7 @@ from hsmmgmr.models.params import HSMMParams, HSMMTables
 
 Array = jax.Array
 
-__all__ = ["end_state_prob", "forward_carry", "forward_h", "forward_tick"]
+__all__ = ["end_state_prob", "forward_carry", "forward_h", "forward_predict", "forward_tick"]
 
 
 def forward_carry(tab: HSMMTables, M: int) -> tuple[Array, Array]:
@@ -45,6 +45,24 @@ def forward_tick(
     (the compiled one is ``online_step`` of ``csrc/hsmm_kernel.cc``)."""
     _, ell, occ, c = forward_blocked(tab, lb[None, None, :], 1, True, carry, True)
     return occ[0, 0], ell[0, 0], c
+
+
+@partial(jax.jit, static_argnames=("n",))
+def forward_predict(tab: HSMMTables, carry: tuple[Array, Array], n: int) -> Array:
+    """(n, K) predicted occupancy ``P(s_{t+tau} = i | z_1..z_t)``, tau = 1..n, from the online
+    carry (method.md §4): :func:`forward_tick` continued with every log-emission 0 (no
+    observation ahead); the carry is not changed (it is a value). Rows normalised to sum 1
+    (all 0 where no state can go on)."""
+    K = tab.init.shape[0]
+    lb = jnp.zeros((K,), tab.init.dtype)
+
+    def body(c, _):
+        occ, _, c = forward_tick(tab, lb, c)
+        return c, occ
+
+    _, occ = jax.lax.scan(body, carry, None, length=n)
+    tot = jnp.sum(occ, axis=1, keepdims=True)
+    return jnp.where(tot > 0, occ / jnp.where(tot > 0, tot, 1.0), 0.0)
 
 
 @partial(jax.jit, static_argnames=("d_max", "backend"))

@@ -161,6 +161,26 @@ class ForwardRecursion:
             return np.zeros(self._K), -math.inf
         return occ / so, float(ell)
 
+    def predict(self, n_steps: int) -> np.ndarray:
+        """The predicted occupancy ``P(s_{t+tau} = i | z_1..z_t)``, tau = 1..``n_steps``
+        (docs/method.md §4): the recursion continued with every log-emission 0 (no observation
+        ahead) on a copy of the state; the recursion itself is not advanced.
+
+        Returns
+        -------
+        (n_steps, K) rows summing to one (all 0 where no state can go on any more).
+        """
+        out = np.empty((n_steps, self._K))
+        if n_steps == 0:
+            return out
+        if self.backend == "ffi":
+            self._kernel.online_predict(self._state, out)
+            return out
+        with x64():
+            occ = filt.forward_predict(self._tab, self._carry, n_steps)
+        out[:] = np.asarray(occ, dtype=np.float64)
+        return out
+
     def run(self, log_emissions: np.ndarray) -> tuple[np.ndarray, int]:
         """Advance over a whole sequence: :meth:`step` for every row, in one call.
 
@@ -271,6 +291,31 @@ class HSMMFilter:
                 f"(dims={self.dims.tolist()}) or {self.n_dims} (full row)"
             )
         return _finite_input(x)
+
+    def predict(self, n_steps: int) -> np.ndarray:
+        """Predicted occupancy ``h_{t+tau|t}(i) = P(s_{t+tau} = i | x_1..x_t)``, tau = 1..n_steps.
+
+        The filter's own recursion continued from its current duration state with no
+        observation ahead (every emission density of steps t+1..t+tau replaced by 1,
+        docs/method.md §4); the filter is not advanced. Before the first :meth:`step` the
+        prediction starts from the initial probabilities (tau = 1 is the first sample).
+
+        Parameters
+        ----------
+        n_steps : number of steps ahead (>= 0), in samples of the model.
+
+        Returns
+        -------
+        (n_steps, K) rows summing to one.
+
+        Raises
+        ------
+        ValueError
+            ``n_steps`` not a non-negative integer.
+        """
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 0:
+            raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
+        return self.recursion.predict(int(n_steps))
 
     def log_emissions(self, x: np.ndarray) -> np.ndarray:
         """(K,) ``log N(x; mu_i^x, Sigma_i^xx)`` of one (Din,) input vector [nats]."""

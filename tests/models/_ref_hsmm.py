@@ -15,6 +15,8 @@
 * :func:`brute_force_filtered` enumerates every right-censored segmentation of 1..t (the last
   segment still running at t, so it lasts AT LEAST its observed length: weight ``S(d)``) and
   sums them per state of the last segment: ``P(s_t = i | x_1..x_t)`` from the definition.
+* :func:`brute_force_predicted` does the same for segmentations of 1..t+tau whose emissions
+  are those of x_1..x_t only: ``P(s_{t+tau} = i | x_1..x_t)`` (the predicted occupancy).
 """
 
 from __future__ import annotations
@@ -159,6 +161,30 @@ def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
             terms[st[-1]].append(_segmentation_logp(st, du, lpi, lA, lb, lp, ls))
         row = np.array([logsumexp(tt) if tt else -np.inf for tt in terms])
         out[t - 1] = np.exp(row - logsumexp(row))
+    return out
+
+
+def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max):
+    """(n, K) ``P(s_{t+tau} = i | x_1..x_t)``, tau = 1..n, t = len(x) (0 rows: from the start),
+    by enumerating every segmentation of 1..t+tau whose last segment is still running at t+tau
+    (weight S(d)); samples after t carry no observation (log-emission 0)."""
+    x = np.atleast_2d(x)
+    T = x.shape[0]
+    K = len(pi)
+    lb = np.zeros((T + n, K))
+    if T:
+        lb[:T] = log_emissions(x, means, covs)
+    lp = duration_log_pmf(mu_d, var_d, d_max)
+    ls = log_survival(lp)
+    with np.errstate(divide="ignore"):
+        lpi, lA = np.log(pi), np.log(A)
+    out = np.zeros((n, K))
+    for tau in range(1, n + 1):
+        terms = [[] for _ in range(K)]
+        for st, du in _segmentations(T + tau, K, d_max):
+            terms[st[-1]].append(_segmentation_logp(st, du, lpi, lA, lb, lp, ls))
+        row = np.array([logsumexp(tt) if tt else -np.inf for tt in terms])
+        out[tau - 1] = np.exp(row - logsumexp(row))
     return out
 
 
