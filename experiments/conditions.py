@@ -93,6 +93,9 @@ DESCRIPTIONS = {
     "2b": "HSMM motion + GMM/GMR stiffness on [t, k] (time-driven)",
     "3": "proposed: HSMM motion + HSMM-GMR stiffness from the measured joint angles",
     "4": "proposed, perturbed scene (button 5 mm lower / box 2 cm towards the robot)",
+    "3-lqt": "3 with the tracking reproduction: the motion HSMM's predicted state sequence "
+    "followed by a receding-horizon LQT (not the paper's eq. 20), same HSMM stiffness",
+    "4-lqt": "3-lqt on the perturbed scene (button 5 mm lower / box 2 cm towards the robot)",
     "high": "HSMM motion + constant high stiffness = the preset's K_max",
 }
 
@@ -101,6 +104,11 @@ def describe(name: str) -> str:
     """Description of a condition name, including the sweep and hold variants."""
     if name in DESCRIPTIONS:
         return DESCRIPTIONS[name]
+    if name.endswith("-hold") and name[: -len("-hold")] in DESCRIPTIONS:
+        base, suffix = name[: -len("-hold")], "hold"
+        return DESCRIPTIONS[base] + (
+            "; the end-effector held by a person for 0.5-1.5 s during the approach"
+        )
     base, _, suffix = name.partition("-")
     if base.startswith("1x"):
         text = f"condition 1 with {base[2:]}x libfranka's stiffness (damping x sqrt)"
@@ -124,9 +132,10 @@ class StudyConfig:
     trials: int = 20
     seeds: tuple[int, ...] = (0, 1)
     n_iter: int = DEFAULT_N_ITER  # the CLI's too (hsmmgmr.skill.DEFAULT_N_ITER)
-    conditions: tuple[str, ...] = ("1", "const", "2a", "2b", "3", "4", "high")
+    conditions: tuple[str, ...] = ("1", "const", "2a", "2b", "3", "4", "high", "3-lqt", "4-lqt")
     sweep: bool = True  # condition 1's gain sweep (x1, x3, x10; nominal and lowered button)
-    hold: tuple[str, ...] = ("2a", "2b", "3")  # conditions also run under the hold
+    # conditions also run under the hold
+    hold: tuple[str, ...] = ("2a", "2b", "3", "3-lqt")
     duration: float | None = None  # rollout duration [s]; None: the task's default
     quick: bool = False
     figures: bool = True
@@ -165,7 +174,9 @@ def paper_config(
         cfg.trials = 2
         cfg.n_iter = 8
         cfg.seeds = (0,)
-        cfg.hold = ("3",)
+        cfg.hold = ("3", "3-lqt")
+    if task == "box":  # the box has no lowered-button variant of the tracker (issue 19)
+        cfg.conditions = tuple(c for c in cfg.conditions if c != "4-lqt")
     if seeds is not None:
         cfg.seeds = tuple(int(s) for s in seeds)
     elif seed is not None:
@@ -433,6 +444,13 @@ def _run_job(job: dict) -> dict:
     if hasattr(pol, "guards"):
         st.update(pol.guards())
     st["motion_ended_at_s"] = getattr(pol, "ended_at_", None)
+    # how late the motion ends against the demonstrations' mean duration (HSMM conditions)
+    skill = getattr(pol, "skill", None)
+    st["phase_lag_s"] = (
+        None
+        if st["motion_ended_at_s"] is None or skill is None
+        else float(st["motion_ended_at_s"] - skill.duration_)
+    )
     st["diverged"] = bool(log.events.get("diverged", False))
     return {
         "condition": job["condition"],
@@ -462,14 +480,17 @@ def _policies(cfg: StudyConfig, skill, demos, ks, preset):
     for c in cfg.conditions:
         if c == "1":
             continue
+        base, _, variant = c.partition("-")
         pols[c] = policies.make_policy(
-            "1" if c == "const" else c,
+            "1" if c == "const" else base,
             skill,
             times=times,
             ks=kw,
             k_high=np.asarray(preset.k_max),
             seed=cfg.seed,
             horizon=horizon,
+            # the paper's conditions keep eq. 20 whatever the skill's default is
+            reproduction="lqt" if variant == "lqt" else "gmr",
         )
     for m in range(len(demos)):
         # the measured path of demo m, time-indexed, under libfranka's stiffness
@@ -498,7 +519,8 @@ def _jobs_for_seed(cfg: StudyConfig, seed: int, task0, n_demos: int, q0s: dict) 
             if c == "1":
                 runs.append(("1", replay, 1.0, task_i, None))
             else:
-                runs.append((c, c, None, perturbed(task_i) if c == "4" else task_i, None))
+                low = c in ("4", "4-lqt")
+                runs.append((c, c, None, perturbed(task_i) if low else task_i, None))
         for tag, g, low in sweep if i < SWEEP_TRIALS else ():
             runs.append((tag, replay, g, perturbed(task_i) if low else task_i, None))
         for c in cfg.hold:
@@ -932,6 +954,9 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
             ("3", "1"),
             ("3-hold", "2a-hold"),
             ("3-hold", "2b-hold"),
+            ("3-lqt", "3"),
+            ("3-lqt-hold", "3-hold"),
+            ("4-lqt", "4"),
         )
         if a in conditions and b in conditions
     ]

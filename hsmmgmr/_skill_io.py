@@ -35,6 +35,7 @@ _SETTINGS = (
     "contracting",
     "state_candidates",
     "selection",
+    "reproduction",
 )
 #: learned arrays: attribute (without the trailing "_") -> required in version 2
 _ARRAYS = (
@@ -50,9 +51,12 @@ _ARRAYS = (
     "q_hi",
     "offset_max",
     "lead_range_per_state",
+    "lead_mean_per_state",
     "windows",
     "reference",
 )
+#: arrays added to version 2 later: a file without them is read with a derived value
+_OPTIONAL = ("lead_mean_per_state",)
 _V1_FIELDS = ("init", "trans", "dur_mean", "dur_var", "means", "covs")
 
 
@@ -136,7 +140,7 @@ def read_skill(cls: type, path: str | Path) -> Any:
             models, settings = _v1_models(z, path)
         elif version == VERSION:
             missing = [k for k in ("settings_json", "motion_hsmm", "stiffness_hsmm", *_ARRAYS)]
-            missing = [k for k in missing if k not in z.files]
+            missing = [k for k in missing if k not in z.files and k not in _OPTIONAL]
             if missing:
                 raise ValueError(f"{path}: corrupt skill file, missing {missing}")
             settings = json.loads(str(z["settings_json"]))
@@ -169,6 +173,8 @@ def read_skill(cls: type, path: str | Path) -> Any:
                 np.stack([-1.0, 1.0])[:, None, None]
                 * np.tile(sk.offset_max_, (sk.motion_model_.n_states, 1))[None]
             )
+        if "lead_mean_per_state" not in z.files:  # older files: the midpoint of the range
+            sk.lead_mean_per_state_ = 0.5 * sk.lead_range_per_state_.sum(axis=0)
         for key in ("motion", "stiffness"):
             f = f"var_floor_{key}"
             setattr(sk, f + "_", np.array(z[f]) if f in z.files else None)

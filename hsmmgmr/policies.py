@@ -222,7 +222,14 @@ class ImpedancePolicy:
         blocked (pressing on a stop, held by a person) the integral of ``dq*`` would otherwise
         keep running ahead of the arm and the release becomes an impact. None: no bound.
         Calls in which the bound acted are counted in ``n_windup_``. This is part of the
-        method (on by default), not a safety net.
+        paper's method (``"auto"``: 0.05 rad for ``"gmr"``, None for ``"lqt"``), not a safety
+        net.
+    reproduction : ``"gmr"`` (the paper's eq. 20: the GMR velocity integrated) or ``"lqt"``
+        (the motion model's predicted state sequence tracked by a receding-horizon LQT,
+        :meth:`hsmmgmr.skill.Skill.motion_tracker`, re-planned every ``dt_`` from the
+        reference's own state, the filter on the measured ``q``; it needs no bound, so
+        ``windup_margin``, ``speed_limit`` and ``joint_margin`` must be None). None: the
+        skill's ``reproduction``.
     speed_limit : OPT-IN SAFETY NET, off by default: clip ``dq_cmd`` per joint to
         ``speed_limit`` times the largest demonstrated speed (``skill.dq_max_``). GMR is linear
         in ``q`` inside each state, and a state whose gain ``Sigma_dq,q Sigma_qq^-1`` has an
@@ -258,10 +265,33 @@ class ImpedancePolicy:
         stop_at_end: bool = True,
         speed_limit: float | None = None,
         joint_margin: float | None = None,
-        windup_margin: float | None = 0.05,
+        windup_margin: float | None | str = "auto",
+        reproduction: str | None = None,
     ) -> None:
         skill.check_fitted()
         self.skill = skill
+        self.reproduction = (
+            getattr(skill, "reproduction", "gmr") if reproduction is None else reproduction
+        )
+        if self.reproduction not in ("gmr", "lqt"):
+            raise ValueError(
+                f"reproduction must be 'gmr' or 'lqt' (or None: the skill's), got "
+                f"{self.reproduction!r}"
+            )
+        if windup_margin == "auto":
+            windup_margin = 0.05 if self.reproduction == "gmr" else None
+        if self.reproduction == "lqt":
+            given = {
+                "windup_margin": windup_margin,
+                "speed_limit": speed_limit,
+                "joint_margin": joint_margin,
+            }
+            bad = [k for k, v in given.items() if v is not None]
+            if bad:
+                raise ValueError(
+                    f"{', '.join(bad)}: bounds of the 'gmr' reproduction; the 'lqt' tracker "
+                    "runs without any (leave them None, or use reproduction='gmr')"
+                )
         self.stiffness = stiffness
         self.k_lo = np.asarray(skill.k_min_ if k_lo is None else k_lo, dtype=np.float64)
         self.k_hi = np.asarray(skill.k_max_ if k_hi is None else k_hi, dtype=np.float64)
@@ -287,17 +317,25 @@ class ImpedancePolicy:
             self._margin = float(windup_margin)
             self._e_max = (np.full(J, -self._margin), np.full(J, self._margin))
         self._final = getattr(skill, "final_state_", None) if stop_at_end else None
-        motion = skill.motion_regressor()
-        # One tick object for the runtime path: the motion model and (for the method) the
-        # stiffness model are filtered in the same stacked OnlineRegressorGroup step.
         stiff = getattr(stiffness, "regressor", None)
-        self._grouped = stiff is not None
-        self._tick = OnlineGMRGroup([motion, stiff] if self._grouped else [motion])
+        if self.reproduction == "lqt":
+            # the tracker is the motion's tick object; the stiffness source steps on its own
+            self._tracker = skill.motion_tracker()
+            self._grouped = False
+            self._tick = None
+        else:
+            motion = skill.motion_regressor()
+            # One tick object for the runtime path: the motion model and (for the method) the
+            # stiffness model are filtered in the same stacked OnlineRegressorGroup step.
+            self._tracker = None
+            self._grouped = stiff is not None
+            self._tick = OnlineGMRGroup([motion, stiff] if self._grouped else [motion])
         self.reset()
 
     def reset(self) -> None:
         """Forget all state: the next call starts a new reproduction."""
-        self._tick.reset()
+        if self._tick is not None:
+            self._tick.reset()
         self.stiffness.reset()
         if self._e_max is not None:
             J = self.skill.n_joints_
@@ -314,6 +352,10 @@ class ImpedancePolicy:
         self._reached_end = False
         self.ended_at_ = None
         self.trace_ = {"t": [], "q": [], "q_cmd": [], "dq_cmd": [], "k": []}
+        if self._tracker is not None:
+            self._tracker.reset()
+            self._n_lost_lqt = 0
+            self._u = None
 
     def __call__(self, q, dq, t: float):
         q = np.asarray(q, dtype=np.float64)
@@ -321,6 +363,8 @@ class ImpedancePolicy:
         J = self.skill.n_joints_
         if q.shape != (J,) or not _all_finite(q):
             raise ValueError(f"q must be a finite ({J},) vector, got {q!r}")
+        if self._tracker is not None:
+            return self._call_lqt(q, t)
         dt = self.skill.dt_
         if self._t_last is None:
             self._q_cmd = q.copy()
@@ -399,8 +443,76 @@ class ImpedancePolicy:
                 self._dq_cmd = np.where(at_lo | at_hi, 0.0, self._dq_cmd)
         return self._q_cmd.copy(), self._dq_cmd.copy(), self._k.copy()
 
+    def _call_lqt(self, q: np.ndarray, t: float):
+        """The ``"lqt"`` reproduction: every ``dt_`` the tracker filters the measured ``q``
+        and re-plans the reference from the reference's own state ``(q_k, v_k)``; between
+        ticks the reference follows the plan's first step exactly (``q_k + v_k s + u s^2 / 2``,
+        the double integrator under the held acceleration ``u``)."""
+        J = self.skill.n_joints_
+        dt = self.skill.dt_
+        if self._t_last is None:
+            self._q_cmd = q.copy()  # the reference state at the last tick (q_k, v_k)
+            self._dq_cmd = np.zeros(J)
+            self._u = np.zeros(J)
+            self._t_tick = t
+            self._next_step = t
+        elif t < self._t_last:
+            raise ValueError(f"time went backwards ({t} < {self._t_last}); call reset()")
+        self._t_last = t
+        done = (self.horizon is not None and t > self.horizon) or self.ended_at_ is not None
+        while t >= self._next_step - 1e-9 * max(1.0, dt):
+            s = self._next_step - self._t_tick  # the plan's state at this tick
+            if s > 0:
+                self._q_cmd = self._q_cmd + self._dq_cmd * s + 0.5 * self._u * s * s
+                self._dq_cmd = self._dq_cmd + self._u * s
+            self._t_tick = self._next_step
+            self._next_step += dt
+            if done and self._k is not None:
+                self._dq_cmd = np.zeros(J)
+                self._u = np.zeros(J)
+                continue
+            try:
+                self._tracker.step(q, start=np.concatenate([self._q_cmd, self._dq_cmd]))
+                self._u = self._tracker.u_
+                h = self._tracker.h_
+            except FilterLostError:
+                # far from every demonstration: a fresh belief next tick, the reference held
+                self._tracker.reset()
+                self._n_lost_lqt += 1
+                self._u = np.zeros(J)
+                self._dq_cmd = np.zeros(J)
+                h = None
+            if self._final is not None and h is not None:
+                state = int(np.argmax(h))
+                if state == self._final:
+                    self._reached_end = True
+                elif self._reached_end:
+                    self.ended_at_ = t
+                    done = True
+            k = self.stiffness.step(q, t)
+            if not _all_finite(k):
+                k = self._k if self._k is not None else 0.5 * (self.k_lo + self.k_hi)
+                self.n_invalid_ += 1
+            k = np.clip(k, self.k_lo, self.k_hi)
+            if done:
+                self._u = np.zeros(J)
+                self._dq_cmd = np.zeros(J)
+            self._k = k
+            tr = self.trace_
+            tr["t"].append(t)
+            tr["q"].append(q.copy())
+            tr["q_cmd"].append(self._q_cmd.copy())
+            tr["dq_cmd"].append(self._dq_cmd.copy())
+            tr["k"].append(k.copy())
+        s = t - self._t_tick
+        q_cmd = self._q_cmd + self._dq_cmd * s + 0.5 * self._u * s * s
+        dq_cmd = self._dq_cmd + self._u * s
+        return q_cmd, dq_cmd, self._k.copy()
+
     @property
     def n_lost_(self) -> int:
+        if self._tracker is not None:
+            return self._n_lost_lqt
         return self._tick.n_lost_
 
     def guards(self) -> dict:

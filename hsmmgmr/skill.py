@@ -38,12 +38,16 @@ __all__ = [
     "DEFAULT_N_ITER",
     "SKILL_FORMAT",
     "SKILL_VERSION",
+    "REPRODUCTIONS",
 ]
 
 #: EM iteration limit of both HSMMs, for the CLI and the studies alike. The study's models
 #: converge (relative change <= 1e-6) in 43-49 iterations on the button task (docs/quickstart.md),
 #: so the limit only matters where EM has not converged, which ConvergenceWarning reports.
 DEFAULT_N_ITER = 100
+
+#: The reproductions a skill's policies run (:class:`Skill`'s ``reproduction``).
+REPRODUCTIONS = ("gmr", "lqt")
 
 SKILL_FORMAT = FORMAT
 SKILL_VERSION = VERSION
@@ -104,7 +108,16 @@ class Skill:
         states that are short compared with the motion's acceleration phases: a state that
         spans a whole acceleration needs a positive gain along the path, which the projection
         removes (tests/test_policies.py: 4 states for a whole reach miss the end by 0.17 rad,
-        10 do not). False: the plain GMR gains of eq. (20).
+        10 do not). False: the plain GMR gains of eq. (20). Used by ``reproduction="gmr"``.
+    reproduction : how the policies turn the motion model into the commanded reference.
+        ``"gmr"``: the paper's eq. (20), the GMR velocity ``dq*`` from the measured angles,
+        integrated (with the anti-windup bound of :class:`hsmmgmr.policies.ImpedancePolicy`).
+        ``"lqt"``: the motion model's predicted state sequence tracked by a receding-horizon
+        LQT (:meth:`motion_tracker`, docs/method.md §4): the reference is planned, re-planned
+        every ``dt_`` from where it is and the filter's belief from the measured angles, and
+        is attracted to the demonstrated states' postures (each with the demonstrations'
+        mean lead ``lead_mean_per_state_`` of the command over the measured angles), so a
+        push or a hold cannot carry it away from the task.
 
     Attributes (after :meth:`fit` or :meth:`load`)
     ----------
@@ -124,6 +137,9 @@ class Skill:
     lead_range_per_state_ : (2, K_motion, J) smallest and largest signed ``q_ref - q`` in each
         state (each range contains 0; the anti-windup bound of the policies, weighted by the
         filtered state).
+    lead_mean_per_state_ : (K_motion, J) mean signed ``q_ref - q`` over the samples of each
+        state (0 for ``"measured"``): the tracking reproduction's position target is the
+        state's mean angle plus this lead (the lead that makes the contact force).
     windows_ : (M, 2) kept time window of each demonstration [s from its first sample].
     var_floor_motion_, var_floor_stiffness_ : the floors used ((2J,) arrays or None).
     log_likelihood_motion_, log_likelihood_stiffness_ : final training log-likelihoods.
@@ -145,7 +161,13 @@ class Skill:
         verbose: bool = False,
         state_candidates: Sequence[int] = (4, 6, 8, 10, 12, 15, 20),
         selection: str = "bic",
+        reproduction: str = "gmr",
     ) -> None:
+        if reproduction not in REPRODUCTIONS:
+            raise ValueError(
+                f"reproduction must be one of {REPRODUCTIONS}, got {reproduction!r}"
+            )
+        self.reproduction = reproduction
         for name, K in (
             ("n_states_motion", n_states_motion),
             ("n_states_stiffness", n_states_stiffness),
@@ -347,6 +369,8 @@ class Skill:
         # brings the lead back to 0 but never reverses it.
         lead_lo = np.zeros((self.motion_model_.n_states, J))
         lead_hi = np.zeros((self.motion_model_.n_states, J))
+        lead_sum = np.zeros((self.motion_model_.n_states, J))
+        lead_n = np.zeros(self.motion_model_.n_states)
         if q_refs is not None:
             for m, (t, q, r) in enumerate(zip(times, qs, q_refs, strict=True)):
                 _, q_u = resample_uniform(t, q, dt)
@@ -358,7 +382,10 @@ class Skill:
                     ei = e[state == i]
                     lead_lo[i] = np.minimum(lead_lo[i], ei.min(axis=0))
                     lead_hi[i] = np.maximum(lead_hi[i], ei.max(axis=0))
+                    lead_sum[i] += ei.sum(axis=0)
+                    lead_n[i] += ei.shape[0]
         self.lead_range_per_state_ = np.stack([lead_lo, lead_hi])
+        self.lead_mean_per_state_ = lead_sum / np.maximum(lead_n, 1.0)[:, None]
         self.final_state_ = int(np.bincount(ends).argmax())
         self.duration_ = float(self.durations_.mean())
         return self
@@ -573,6 +600,21 @@ class Skill:
         self.check_fitted()
         return self.motion_model_.online_regressor(
             self.q_dims, self.out_dims, contracting=self.contracting
+        )
+
+    def motion_tracker(self, horizon: int | None = None, control_cost=None):
+        """Model 1's receding-horizon tracker as the ``"lqt"`` policies run it
+        (:meth:`hsmmgmr.models.HSMM.online_tracker` on ``[q, dq]`` with step ``dt_``, the
+        position targets shifted by ``lead_mean_per_state_``; H and R by the model's rule
+        when None)."""
+        self.check_fitted()
+        return self.motion_model_.online_tracker(
+            self.q_dims,
+            self.out_dims,
+            self.dt_,
+            horizon=horizon,
+            control_cost=control_cost,
+            position_offsets=self.lead_mean_per_state_,
         )
 
     # ------------------------------------------------------------------ persistence

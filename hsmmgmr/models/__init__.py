@@ -14,6 +14,7 @@ from hsmmgmr.models.online import (
     OnlineRegressorGroup,
 )
 from hsmmgmr.models.params import HSMMParams
+from hsmmgmr.models.tracking import OnlineTracker
 
 __all__ = [
     "HSMM",
@@ -24,6 +25,7 @@ __all__ = [
     "NotFittedError",
     "OnlineRegressor",
     "OnlineRegressorGroup",
+    "OnlineTracker",
     "GMM",
     "LinearDecoder",
     "MLPDecoder",

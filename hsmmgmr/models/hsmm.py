@@ -91,6 +91,7 @@ from hsmmgmr.models.online import (
     OnlineRegressorGroup,
 )
 from hsmmgmr.models.params import HSMMParams, HSMMTables, check_params
+from hsmmgmr.models.tracking import OnlineTracker
 
 __all__ = [
     "HSMM",
@@ -517,6 +518,39 @@ class HSMM:
             self._dims(in_dims, "in_dims"),
             self._dims(out_dims, "out_dims"),
             contracting=contracting,
+        )
+
+    def online_tracker(
+        self,
+        pos_dims: ArrayLike,
+        vel_dims: ArrayLike,
+        dt: float,
+        horizon: int | None = None,
+        control_cost: ArrayLike | float | None = None,
+        position_offsets: ArrayLike | None = None,
+    ) -> OnlineTracker:
+        """Receding-horizon LQT of the predicted state sequence: ``tr.step(x, v=None) ->
+        (x_next, v_next)`` (docs/method.md §4, :class:`hsmmgmr.models.tracking.OnlineTracker`).
+
+        Parameters
+        ----------
+        pos_dims, vel_dims : disjoint column indices of the positions and their velocities.
+        dt : sample step of the training data [s].
+        horizon : H [samples]; None -> the mean expected state duration
+            (:func:`.tracking.default_horizon`).
+        control_cost : R (d, d) or a scalar; None -> ``dt^2`` times the inverse of the
+            states' mean velocity covariance (:func:`.tracking.default_control_cost`).
+        position_offsets : optional (K, d) added to the states' position means.
+        """
+        self._check_fitted()
+        return OnlineTracker(
+            self,
+            self._dims(pos_dims, "pos_dims"),
+            self._dims(vel_dims, "vel_dims"),
+            dt,
+            horizon=horizon,
+            control_cost=control_cost,
+            position_offsets=position_offsets,
         )
 
     def regress(

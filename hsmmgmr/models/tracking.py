@@ -1,0 +1,218 @@
+"""The tracking reproduction: an HSMM's predicted state sequence followed by a receding-horizon
+linear quadratic tracker (docs/method.md §4, "Tracking reproduction"), one control tick at a time.
+
+Each tick, :class:`OnlineTracker` steps the model's filter on the measured position (the same
+:class:`hsmmgmr.models.online.HSMMFilter` as the GMR reproduction), predicts the occupancy
+``h_{t+tau|t}`` for tau = 1..H (:meth:`HSMMFilter.predict`), turns it into a reference
+``mu_tau`` and precision ``Q_tau`` over ``[position, velocity]`` (moment matching,
+:func:`hsmmgmr.models.lqt.mixture_reference`), plans the accelerations of a double integrator
+from the current state over H steps (:func:`hsmmgmr.models.lqt.lqt_riccati`) and applies the
+first one. The reference is an attractor: whatever pushed the position off, the plan leads back
+to the states' means, at the precision the demonstrations had there.
+
+The rule for the horizon and the control cost when they are not given (:func:`default_horizon`,
+:func:`default_control_cost`) reads the model only.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hsmmgmr.models.lqt import double_integrator, lqt_riccati, mixture_reference
+from hsmmgmr.models.online import HSMMFilter, _finite_input
+
+if TYPE_CHECKING:
+    from hsmmgmr.models.hsmm import HSMM
+
+__all__ = ["OnlineTracker", "default_horizon", "default_control_cost"]
+
+
+def default_horizon(model: HSMM) -> int:
+    """H [samples]: the mean of the states' expected durations (rounded, at least 2), so the
+    plan sees the end of the current state and the start of the next. On 2Dletters the
+    closed loop hardly depends on it between 1x and 2.5x this (docs/models.md)."""
+    return max(2, int(round(float(np.mean(model.params_.dur_mean)))))
+
+
+def default_control_cost(
+    model: HSMM, vel_dims: np.ndarray, dt: float
+) -> np.ndarray:
+    """R (d, d) = ``dt^2 Sigma_v^-1``, ``Sigma_v`` the states' velocity covariances averaged
+    with the states' expected durations as weights.
+
+    The rule: an acceleration that changes the velocity within one step by the spread the
+    demonstrations' velocities have inside a state costs as much as a tracking error of one
+    standard deviation. Both terms are then squared Mahalanobis distances in the model's own
+    units (no unit or task enters), and the tracker follows the reference as closely as the
+    demonstrations agree with each other."""
+    p = model.params_
+    Svv = np.asarray(p.covs)[:, vel_dims][:, :, vel_dims]
+    w = np.asarray(p.dur_mean, dtype=np.float64)
+    S = np.einsum("k,kij->ij", w / w.sum(), Svv)
+    R = dt * dt * np.linalg.inv(S)
+    return 0.5 * (R + R.T)
+
+
+class OnlineTracker:
+    """Receding-horizon LQT of an HSMM's predicted state sequence, one tick per sample.
+
+    Built by :meth:`hsmmgmr.models.HSMM.online_tracker`, for a model trained on ``[position,
+    velocity]`` columns.
+
+    Parameters
+    ----------
+    model : fitted :class:`hsmmgmr.models.HSMM`.
+    pos_dims, vel_dims : (d,) validated, disjoint column indices of the positions and their
+        velocities (same order).
+    dt : the model's sample step [s] (durations are counted in samples of ``dt``).
+    horizon : H [samples]; None -> :func:`default_horizon`.
+    control_cost : (d, d) R, or a scalar r (R = r I) [(unit / s^2)^-2]; None ->
+        :func:`default_control_cost`.
+    position_offsets : optional (K, d) added to the states' position means in the reference
+        (the skill's lead of the commanded reference over the measured angles, per state).
+
+    Attributes
+    ----------
+    filter : the :class:`HSMMFilter` on ``pos_dims`` (its ``recursion.backend`` says which
+        kernel runs).
+    horizon : H. control_cost : (d, d) R. A, B : the double integrator of step ``dt``.
+    h_ : (K,) filtered state of the last step; occupancy_ : (H, K) its prediction;
+    reference_ : (H, 2d) the planned reference ``mu_tau``; u_ : (d,) the applied acceleration.
+    """
+
+    def __init__(
+        self,
+        model: HSMM,
+        pos_dims: np.ndarray,
+        vel_dims: np.ndarray,
+        dt: float,
+        horizon: int | None = None,
+        control_cost: ArrayLike | float | None = None,
+        position_offsets: ArrayLike | None = None,
+    ) -> None:
+        pos_dims = np.asarray(pos_dims)
+        vel_dims = np.asarray(vel_dims)
+        d = pos_dims.size
+        if vel_dims.size != d:
+            raise ValueError(
+                f"vel_dims: {vel_dims.size} columns for {d} position columns (pos_dims); give "
+                "one velocity column per position, in the same order"
+            )
+        if np.intersect1d(pos_dims, vel_dims).size:
+            raise ValueError("pos_dims and vel_dims must be disjoint")
+        dt = float(dt) if isinstance(dt, int | float | np.floating | np.integer) else dt
+        if not isinstance(dt, float) or not (np.isfinite(dt) and dt > 0):
+            raise ValueError(
+                f"dt must be the model's sample step, a finite number > 0 s; got {dt!r}"
+            )
+        if horizon is None:
+            horizon = default_horizon(model)
+        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+            raise ValueError(f"horizon must be a positive number of samples, got {horizon!r}")
+        if control_cost is None:
+            R = default_control_cost(model, vel_dims, dt)
+        else:
+            R = np.asarray(control_cost, dtype=np.float64)
+            if R.ndim == 0:
+                R = float(R) * np.eye(d)
+            if R.shape != (d, d) or not np.all(np.isfinite(R)):
+                raise ValueError(
+                    f"control_cost must be a finite scalar or ({d}, {d}) matrix, got shape "
+                    f"{R.shape}"
+                )
+            R = 0.5 * (R + R.T)
+            if np.linalg.eigvalsh(R).min() <= 0:
+                raise ValueError("control_cost must be positive definite")
+        self.filter = HSMMFilter(model, pos_dims)
+        K = self.filter.n_states
+        both = np.concatenate([pos_dims, vel_dims])
+        p = model.params_
+        self._means = np.ascontiguousarray(p.means[:, both])
+        self._covs = np.ascontiguousarray(p.covs[:, both][:, :, both])
+        self._offsets = np.zeros((K, 2 * d))
+        if position_offsets is not None:
+            off = np.asarray(position_offsets, dtype=np.float64)
+            if off.shape != (K, d) or not np.all(np.isfinite(off)):
+                raise ValueError(
+                    f"position_offsets must be finite ({K}, {d}) values, got shape {off.shape}"
+                )
+            self._offsets[:, :d] = off
+        self.n_pos = d
+        self.dt = dt
+        self.horizon = int(horizon)
+        self.control_cost = R
+        self.A, self.B = double_integrator(d, dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new sequence (the filter, and the tracker's own velocity, which starts at 0)."""
+        self.filter.reset()
+        self._v = np.zeros(self.n_pos)
+        self.h_ = None
+        self.occupancy_ = None
+        self.reference_ = None
+        self.u_ = None
+
+    def _vector(self, v: ArrayLike, name: str) -> np.ndarray:
+        v = np.asarray(v, dtype=np.float64).reshape(-1)
+        if v.size != self.n_pos:
+            raise ValueError(f"{name}: has {v.size} values; expected {self.n_pos}")
+        try:
+            return _finite_input(v)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+
+    def step(
+        self, x: ArrayLike, v: ArrayLike | None = None, start: ArrayLike | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Filter the measured position, re-plan, and return the plan one ``dt`` ahead.
+
+        Parameters
+        ----------
+        x : (d,) measured position (or a (D,) full row of the model's columns).
+        v : (d,) measured velocity the plan starts from; None -> the tracker's own (the
+            velocity it returned last, 0 after :meth:`reset`).
+        start : optional (2d,) ``[position, velocity]`` to plan from instead of ``(x, v)``
+            (the skill plans its commanded reference from the reference itself; the filter
+            still reads the measured ``x``).
+
+        Returns
+        -------
+        x_next, v_next : (d,) the planned position and velocity at the next sample.
+
+        Raises
+        ------
+        ValueError
+            For a wrong size or a non-finite value (named); :class:`FilterLostError` when no
+            state can explain the measured sequence (call :meth:`reset`).
+        """
+        x = self.filter.inputs(x)
+        if start is not None:
+            s = np.asarray(start, dtype=np.float64).reshape(-1)
+            if s.size != 2 * self.n_pos:
+                raise ValueError(f"start: has {s.size} values; expected {2 * self.n_pos}")
+            xi0 = _finite_named(s, "start")
+        else:
+            vv = self._v if v is None else self._vector(v, "v")
+            xi0 = np.concatenate([x, vv])
+        self.h_ = self.filter.step(x)
+        occ = self.filter.predict(self.horizon)
+        mu, cov = mixture_reference(occ, self._means, self._covs, self._offsets)
+        Q = np.linalg.inv(cov)
+        u0, _, _ = lqt_riccati(self.A, self.B, mu, 0.5 * (Q + np.swapaxes(Q, 1, 2)),
+                               self.control_cost, xi0)
+        xi1 = self.A @ xi0 + self.B @ u0
+        d = self.n_pos
+        self.occupancy_, self.reference_, self.u_ = occ, mu, u0
+        self._v = xi1[d:].copy()
+        return xi1[:d].copy(), xi1[d:].copy()
+
+
+def _finite_named(a: np.ndarray, name: str) -> np.ndarray:
+    try:
+        return _finite_input(a)
+    except ValueError as exc:
+        raise ValueError(f"{name}: {exc}") from None
