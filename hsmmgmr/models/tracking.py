@@ -80,7 +80,9 @@ class OnlineTracker:
         kernel runs).
     horizon : H. control_cost : (d, d) R. A, B : the double integrator of step ``dt``.
     h_ : (K,) filtered state of the last step; occupancy_ : (H, K) its prediction;
-    reference_ : (H, 2d) the planned reference ``mu_tau``; u_ : (d,) the applied acceleration.
+    reference_ : (H', 2d) the planned reference ``mu_tau`` (H' < H where the prediction runs
+    out of mass: the model describes nothing after the end of its last possible segment);
+    u_ : (d,) the applied acceleration.
     """
 
     def __init__(
@@ -200,10 +202,16 @@ class OnlineTracker:
             xi0 = np.concatenate([x, vv])
         self.h_ = self.filter.step(x)
         occ = self.filter.predict(self.horizon)
-        mu, cov = mixture_reference(occ, self._means, self._covs, self._offsets)
-        Q = np.linalg.inv(cov)
-        u0, _, _ = lqt_riccati(self.A, self.B, mu, 0.5 * (Q + np.swapaxes(Q, 1, 2)),
-                               self.control_cost, xi0)
+        # the model predicts nothing after a row without mass (every segment has run out of
+        # d_max): the plan ends there; with no row at all the acceleration is 0
+        n_ok = int(np.argmin(np.append(occ.sum(axis=1) > 0.0, False)))
+        if n_ok == 0:
+            mu, u0 = occ[:0], np.zeros(self.n_pos)
+        else:
+            mu, cov = mixture_reference(occ[:n_ok], self._means, self._covs, self._offsets)
+            Q = np.linalg.inv(cov)
+            Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
+            u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
         xi1 = self.A @ xi0 + self.B @ u0
         d = self.n_pos
         self.occupancy_, self.reference_, self.u_ = occ, mu, u0
