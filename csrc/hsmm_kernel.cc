@@ -975,6 +975,154 @@ static PyObject* OnlinePredict(PyObject*, PyObject* const* args, Py_ssize_t narg
   Py_RETURN_NONE;
 }
 
+// lqt_first(A (n n), B (n m), mu (H n), Q (H n n), R (m m), xi0 (n), u (m, written)): the
+// first control of finite-horizon linear quadratic tracking by the backward Riccati recursion
+// of hsmmgmr.models.lqt.lqt_riccati (its docstring has the equations; that numpy function is
+// the reference this is tested against). Plain loops: n and m are a few to a few tens, H tens,
+// so the recursion's O(H n^3) is microseconds, where numpy spends ~50 us a step in call
+// overhead. ValueError when S = R + B^T P B is not positive definite.
+static PyObject* LqtFirst(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 7) {
+    PyErr_SetString(PyExc_TypeError, "lqt_first(A, B, mu, Q, R, xi0, u)");
+    return nullptr;
+  }
+  const Py_ssize_t n = PyObject_Length(args[5]), m = PyObject_Length(args[6]);
+  const Py_ssize_t H = PyObject_Length(args[2]);
+  if (n < 1 || m < 1 || H < 1) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "lqt_first: empty argument");
+    return nullptr;
+  }
+  Py_buffer v[7];
+  const Py_ssize_t sizes[7] = {n * n, n * m, H * n, H * n * n, m * m, n, m};
+  const char* names[7] = {"A", "B", "mu", "Q", "R", "xi0", "u"};
+  int got = 0;
+  for (; got < 7; ++got)
+    if (!GetF64(args[got], sizes[got], got == 6, names[got], &v[got])) break;
+  if (got < 7) {
+    for (int k = 0; k < got; ++k) PyBuffer_Release(&v[k]);
+    return nullptr;
+  }
+  const double* A = static_cast<const double*>(v[0].buf);
+  const double* B = static_cast<const double*>(v[1].buf);
+  const double* mu = static_cast<const double*>(v[2].buf);
+  const double* Q = static_cast<const double*>(v[3].buf);
+  const double* R = static_cast<const double*>(v[4].buf);
+  const double* xi0 = static_cast<const double*>(v[5].buf);
+  double* u = static_cast<double*>(v[6].buf);
+  std::vector<double> P(n * n), p(n), PB(n * m), S(m * m), W(m * n), Kt(m * n), kt(m), Bp(m),
+      Acl(n * n), T1(n * n), Pn(n * n), pn(n);
+  const double* QH = Q + (H - 1) * n * n;
+  const double* mH = mu + (H - 1) * n;
+  for (Py_ssize_t i = 0; i < n * n; ++i) P[i] = QH[i];
+  for (Py_ssize_t i = 0; i < n; ++i) {
+    double a = 0.0;
+    for (Py_ssize_t j = 0; j < n; ++j) a += QH[i * n + j] * mH[j];
+    p[i] = a;
+  }
+  bool ok = true;
+  for (Py_ssize_t tau = H - 1; tau >= 0 && ok; --tau) {
+    // PB = P B (n m); S = R + B^T PB (m m); W = PB^T A (m n); Bp = B^T p (m)
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t c = 0; c < m; ++c) {
+        double a = 0.0;
+        for (Py_ssize_t k = 0; k < n; ++k) a += P[i * n + k] * B[k * m + c];
+        PB[i * m + c] = a;
+      }
+    for (Py_ssize_t r = 0; r < m; ++r)
+      for (Py_ssize_t c = 0; c < m; ++c) {
+        double a = R[r * m + c];
+        for (Py_ssize_t k = 0; k < n; ++k) a += B[k * m + r] * PB[k * m + c];
+        S[r * m + c] = a;
+      }
+    for (Py_ssize_t r = 0; r < m; ++r) {
+      for (Py_ssize_t c = 0; c < n; ++c) {
+        double a = 0.0;
+        for (Py_ssize_t k = 0; k < n; ++k) a += PB[k * m + r] * A[k * n + c];
+        W[r * n + c] = a;
+      }
+      double b = 0.0;
+      for (Py_ssize_t k = 0; k < n; ++k) b += B[k * m + r] * p[k];
+      Bp[r] = b;
+    }
+    // Cholesky of the symmetric part of S (lower, in place), then Kt = S^-1 W, kt = S^-1 Bp
+    for (Py_ssize_t r = 0; r < m && ok; ++r)
+      for (Py_ssize_t c = 0; c <= r; ++c) {
+        double a = 0.5 * (S[r * m + c] + S[c * m + r]);
+        for (Py_ssize_t k = 0; k < c; ++k) a -= S[r * m + k] * S[c * m + k];
+        if (r == c) {
+          if (!(a > 0.0)) {
+            ok = false;
+            break;
+          }
+          S[r * m + r] = std::sqrt(a);
+        } else {
+          S[r * m + c] = a / S[c * m + c];
+        }
+      }
+    if (!ok) break;
+    auto solve = [&](double* x, Py_ssize_t stride, Py_ssize_t col) {  // S x = rhs, in place
+      for (Py_ssize_t r = 0; r < m; ++r) {
+        double a = x[r * stride + col];
+        for (Py_ssize_t k = 0; k < r; ++k) a -= S[r * m + k] * x[k * stride + col];
+        x[r * stride + col] = a / S[r * m + r];
+      }
+      for (Py_ssize_t r = m - 1; r >= 0; --r) {
+        double a = x[r * stride + col];
+        for (Py_ssize_t k = r + 1; k < m; ++k) a -= S[k * m + r] * x[k * stride + col];
+        x[r * stride + col] = a / S[r * m + r];
+      }
+    };
+    Kt = W;
+    for (Py_ssize_t c = 0; c < n; ++c) solve(Kt.data(), n, c);
+    kt = Bp;
+    solve(kt.data(), 1, 0);
+    if (tau == 0) {
+      for (Py_ssize_t r = 0; r < m; ++r) {
+        double a = kt[r];
+        for (Py_ssize_t k = 0; k < n; ++k) a -= Kt[r * n + k] * xi0[k];
+        u[r] = a;
+      }
+      break;
+    }
+    // Acl = A - B Kt; P_tau = Q + A^T P Acl (symmetrised); p_tau = Q mu + Acl^T p
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t j = 0; j < n; ++j) {
+        double a = A[i * n + j];
+        for (Py_ssize_t c = 0; c < m; ++c) a -= B[i * m + c] * Kt[c * n + j];
+        Acl[i * n + j] = a;
+      }
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t j = 0; j < n; ++j) {
+        double a = 0.0;
+        for (Py_ssize_t k = 0; k < n; ++k) a += P[i * n + k] * Acl[k * n + j];
+        T1[i * n + j] = a;
+      }
+    const double* Qt = Q + (tau - 1) * n * n;
+    const double* mt = mu + (tau - 1) * n;
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t j = 0; j < n; ++j) {
+        double a = Qt[i * n + j];
+        for (Py_ssize_t k = 0; k < n; ++k) a += A[k * n + i] * T1[k * n + j];
+        Pn[i * n + j] = a;
+      }
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t j = 0; j < n; ++j) P[i * n + j] = 0.5 * (Pn[i * n + j] + Pn[j * n + i]);
+    for (Py_ssize_t i = 0; i < n; ++i) {
+      double a = 0.0;
+      for (Py_ssize_t k = 0; k < n; ++k) a += Qt[i * n + k] * mt[k] + Acl[k * n + i] * p[k];
+      pn[i] = a;
+    }
+    p = pn;
+  }
+  for (int k = 0; k < 7; ++k) PyBuffer_Release(&v[k]);
+  if (!ok) {
+    PyErr_SetString(PyExc_ValueError,
+                    "lqt_first: R + B^T P B is not positive definite (R must be)");
+    return nullptr;
+  }
+  Py_RETURN_NONE;
+}
+
 // online_run(state, lb (T K), h (T K, written)) -> number of rows filtered before the first
 // one that no state can explain (T when there is none): online_step over a whole sequence,
 // without a Python call per row (HSMM.forward). Rows from the lost one on are left as they
@@ -1227,6 +1375,8 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_step(state, lb, h) -> log p(z_t | z_1..z_t-1); writes h"},
     {"online_predict", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlinePredict)),
      METH_FASTCALL, "online_predict(state, out (n, K)): predicted occupancy, state unchanged"},
+    {"lqt_first", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(LqtFirst)),
+     METH_FASTCALL, "lqt_first(A, B, mu, Q, R, xi0, u): first LQT control (Riccati); writes u"},
     {"online_run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRun)),
      METH_FASTCALL, "online_run(state, lb (T, K), h (T, K)) -> rows filtered; writes h"},
     {"regression_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(RegressionNew)),

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hsmmgmr.models import _ffi
 from hsmmgmr.models.lqt import double_integrator, lqt_riccati, mixture_reference
 from hsmmgmr.models.online import HSMMFilter, _finite_input
 
@@ -79,6 +80,8 @@ class OnlineTracker:
     filter : the :class:`HSMMFilter` on ``pos_dims`` (its ``recursion.backend`` says which
         kernel runs).
     horizon : H. control_cost : (d, d) R. A, B : the double integrator of step ``dt``.
+    compiled : whether the Riccati recursion runs compiled (the model's backend is the
+        compiled kernel) or as :func:`hsmmgmr.models.lqt.lqt_riccati`.
     h_ : (K,) filtered state of the last step; occupancy_ : (H, K) its prediction;
     reference_ : (H', 2d) the planned reference ``mu_tau`` (H' < H where the prediction runs
     out of mass: the model describes nothing after the end of its last possible segment);
@@ -147,6 +150,9 @@ class OnlineTracker:
         self.horizon = int(horizon)
         self.control_cost = R
         self.A, self.B = double_integrator(d, dt)
+        # the Riccati recursion compiled (lqt_first of csrc/hsmm_kernel.cc) on the compiled
+        # backend; numpy's lqt_riccati is the reference and the JAX backend's path
+        self.compiled = self.filter.recursion.backend == "ffi"
         self.reset()
 
     def reset(self) -> None:
@@ -211,7 +217,11 @@ class OnlineTracker:
             mu, cov = mixture_reference(occ[:n_ok], self._means, self._covs, self._offsets)
             Q = np.linalg.inv(cov)
             Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
-            u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
+            if self.compiled:
+                u0 = np.empty(self.n_pos)
+                _ffi.kernel().lqt_first(self.A, self.B, mu, Q, self.control_cost, xi0, u0)
+            else:
+                u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
         xi1 = self.A @ xi0 + self.B @ u0
         d = self.n_pos
         self.occupancy_, self.reference_, self.u_ = occ, mu, u0

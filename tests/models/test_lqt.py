@@ -132,3 +132,29 @@ def test_mixture_reference_is_moment_matching():
     mu1, cov1 = mixture_reference(np.eye(K)[[2]], means, covs)
     np.testing.assert_allclose(mu1[0], means[2], atol=0)
     np.testing.assert_allclose(cov1[0], covs[2], atol=1e-14)
+
+
+@pytest.mark.skipif(
+    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+    reason="the compiled HSMM kernel is not built",
+)
+@pytest.mark.parametrize("n_m_H", [(2, 1, 1), (4, 2, 6), (6, 3, 15), (14, 7, 40)])
+def test_compiled_riccati_equals_numpy(n_m_H):
+    """The kernel's lqt_first (the tracker's compiled tick) = lqt_riccati's first control
+    (1e-12 relative), on random systems and the double integrator; a non-positive-definite R
+    is a ValueError."""
+    from hsmmgmr.models import _ffi
+
+    n, m, H = n_m_H
+    for generic in (True, False):
+        if not generic and n != 2 * m:
+            continue
+        rng = np.random.default_rng(3 * n + H)
+        prob = _problem(rng, n, m, H, generic)
+        u = np.empty(m)
+        _ffi.kernel().lqt_first(*(np.ascontiguousarray(a) for a in prob), u)
+        ref = lqt_riccati(*prob)[0]
+        np.testing.assert_allclose(u, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+    A, B, mu, Q, R, xi0 = _problem(np.random.default_rng(0), 4, 2, 3)
+    with pytest.raises(ValueError, match="positive definite"):
+        _ffi.kernel().lqt_first(A, B, mu, Q, -np.eye(2), xi0, np.empty(2))
