@@ -27,6 +27,14 @@ the other two methods, so giving it to the DMP would be unfair). Metrics: the me
 distance along the DTW alignment of the reproduced and the held-out path, and the end-point
 distance.
 
+Tracking (``lqt``): the HSMM's online tracker (``m.online_tracker([0, 1], [2, 3], DT)``, H and R
+by its rule, docs/models.md): ``x_{t+1}`` is the planned position one step ahead, re-planned
+from ``x_{t+1}`` (perfect tracking of the plan; the tracker's own velocity).
+
+Pushed (``*_push`` rows): the same closed loops with ``PUSH_STEP`` added to ``x`` after each of
+``PUSH_STEPS`` steps from 30 % of the motion on (a hand pushing the pen sideways); the DMP is
+not pushed (its rollout is open loop).
+
 ``DT = 0.01`` s: the data's ``vel`` is exactly ``np.gradient(pos, 0.01)`` (central differences,
 one-sided at the ends; relative residual 1e-16 on every letter, checked by :func:`sample_step`),
 so ``x <- x + 0.01 v`` is the integration the velocities are consistent with.
@@ -51,6 +59,10 @@ K = 8
 D_MAX = 63
 N_ITER = 100
 TOL = 1e-8
+#: the push of the ``*_push`` rows: added to x after each of PUSH_STEPS steps from PUSH_AT
+PUSH_AT = 0.3
+PUSH_STEPS = 10
+PUSH_STEP = (0.5, -0.5)
 
 
 def load_letter(name: str, data=DATA):
@@ -84,14 +96,33 @@ def dtw_mean_distance(a, b) -> float:
     return float(np.mean(np.linalg.norm(a[ia] - b[ib], axis=1)))
 
 
-def integrate(velocity, x0, n: int, dt: float = DT) -> np.ndarray:
-    """(n, 2) path: ``x_0`` then ``x_{t+1} = x_t + dt velocity(x_t)`` (one call per tick)."""
+def _push(t: int, n: int, push: bool) -> np.ndarray | float:
+    start = int(PUSH_AT * n)
+    return np.asarray(PUSH_STEP) if push and start <= t < start + PUSH_STEPS else 0.0
+
+
+def integrate(velocity, x0, n: int, dt: float = DT, push: bool = False) -> np.ndarray:
+    """(n, 2) path: ``x_0`` then ``x_{t+1} = x_t + dt velocity(x_t)`` (one call per tick);
+    ``push``: plus the push of the ``*_push`` rows."""
     path = np.empty((n, len(x0)))
     x = np.array(x0, dtype=np.float64)
     for t in range(n):
         path[t] = x
         if t < n - 1:
-            x = x + dt * np.asarray(velocity(x))
+            x = x + dt * np.asarray(velocity(x)) + _push(t, n, push)
+    return path
+
+
+def track(m, x0, n: int, push: bool = False) -> np.ndarray:
+    """(n, 2) path of the HSMM's online tracker (H and R by its rule): ``x_{t+1}`` is the
+    plan's next position from ``x_t``; ``push`` as :func:`integrate`."""
+    tr = m.online_tracker([0, 1], [2, 3], DT)
+    path = np.empty((n, len(x0)))
+    x = np.array(x0, dtype=np.float64)
+    for t in range(n):
+        path[t] = x
+        if t < n - 1:
+            x = tr.step(x)[0] + _push(t, n, push)
     return path
 
 
@@ -177,15 +208,17 @@ def open_loop(m, train, test) -> dict:
     }
 
 
-def closed_loop(m, gmm, dmp, test, contracting: bool = False) -> dict:
-    """Reproduced paths (HSMM online regressor, time-free GMR, DMP) and their metrics;
-    ``contracting``: the HSMM's gains projected (``hsmmgmr.models.gmr.contracting_factors``)."""
+def closed_loop(m, gmm, dmp, test, contracting: bool = False, push: bool = False) -> dict:
+    """Reproduced paths (HSMM online regressor, HSMM tracker, time-free GMR, DMP) and their
+    metrics; ``contracting``: the HSMM's gains projected
+    (``hsmmgmr.models.gmr.contracting_factors``); ``push``: the pushed closed loops."""
     T = test.shape[0]
     x0, ref = test[0, :2], test[:, :2]
     r = m.online_regressor([0, 1], [2, 3], contracting=contracting)
     paths = {
-        "hsmm": integrate(r.step, x0, T),
-        "gmr": integrate(lambda x: gmm.predict(x[None], [0, 1], [2, 3])[0], x0, T),
+        "hsmm": integrate(r.step, x0, T, push=push),
+        "lqt": track(m, x0, T, push=push),
+        "gmr": integrate(lambda x: gmm.predict(x[None], [0, 1], [2, 3])[0], x0, T, push=push),
         "dmp": dmp[0].rollout(dmp[1], y0=x0),  # goal: the mean training goal (dmp.goal_)
     }
     out = {"paths": paths}
@@ -209,6 +242,12 @@ def evaluate_letter(name: str, data=DATA, n_iter: int = N_ITER, tol: float = TOL
     cl = closed_loop(m, gmm, dmp, test, contracting=True)
     row["rmse_c"] = rmse(m.regress(test[:, :2], [0, 1], [2, 3], contracting=True), test[:, 2:])
     row["dtw_hsmm_c"], row["end_hsmm_c"] = cl["dtw_hsmm"], cl["end_hsmm"]
+    # pushed sideways: the plain and contracting fields, the tracker, time-free GMR
+    for c, tag in ((False, ""), (True, "_c")):
+        cl = closed_loop(m, gmm, dmp, test, contracting=c, push=True)
+        row[f"dtw_hsmm{tag}_push"], row[f"end_hsmm{tag}_push"] = cl["dtw_hsmm"], cl["end_hsmm"]
+    row["dtw_lqt_push"], row["end_lqt_push"] = cl["dtw_lqt"], cl["end_lqt"]
+    row["dtw_gmr_push"], row["end_gmr_push"] = cl["dtw_gmr"], cl["end_gmr"]
     # the same with the skill's variance floor (every column), and on the positions only
     for floor, tag in (("all", "floor"), ("inputs", "floorx")):
         mf = fit_hsmm(train, n_iter, tol, floor=floor)
@@ -231,14 +270,24 @@ COLS = [
     "dtw_hsmm_floor",
     "dtw_hsmm_floorx",
     "dtw_hsmm_c",
+    "dtw_lqt",
     "dtw_gmr",
     "dtw_dmp",
     "end_hsmm",
     "end_hsmm_floor",
     "end_hsmm_floorx",
     "end_hsmm_c",
+    "end_lqt",
     "end_gmr",
     "end_dmp",
+    "dtw_hsmm_push",
+    "dtw_hsmm_c_push",
+    "dtw_lqt_push",
+    "dtw_gmr_push",
+    "end_hsmm_push",
+    "end_hsmm_c_push",
+    "end_lqt_push",
+    "end_gmr_push",
 ]
 
 
@@ -281,6 +330,8 @@ def main(argv=None) -> int:
         "dtw HSMM+floor < GMR": sum(r["dtw_hsmm_floor"] < r["dtw_gmr"] for r in rows),
         "end HSMM+floor < GMR": sum(r["end_hsmm_floor"] < r["end_gmr"] for r in rows),
         "dtw HSMM < DMP": sum(r["dtw_hsmm"] < r["dtw_dmp"] for r in rows),
+        "dtw LQT < DMP": sum(r["dtw_lqt"] < r["dtw_dmp"] for r in rows),
+        "end LQT < DMP": sum(r["end_lqt"] < r["end_dmp"] for r in rows),
         "end HSMM < DMP": sum(r["end_hsmm"] < r["end_dmp"] for r in rows),
         "rmse < base": sum(r["rmse"] < r["rmse_base"] for r in rows),
     }

@@ -444,13 +444,7 @@ def _run_job(job: dict) -> dict:
     if hasattr(pol, "guards"):
         st.update(pol.guards())
     st["motion_ended_at_s"] = getattr(pol, "ended_at_", None)
-    # how late the motion ends against the demonstrations' mean duration (HSMM conditions)
-    skill = getattr(pol, "skill", None)
-    st["phase_lag_s"] = (
-        None
-        if st["motion_ended_at_s"] is None or skill is None
-        else float(st["motion_ended_at_s"] - skill.duration_)
-    )
+    st.update(phase_lag(pol))
     st["diverged"] = bool(log.events.get("diverged", False))
     return {
         "condition": job["condition"],
@@ -459,6 +453,29 @@ def _run_job(job: dict) -> dict:
         "stats": st,
         "log": log if job["keep_log"] else None,
     }
+
+
+def phase_lag(pol) -> dict:
+    """How late an HSMM condition's motion ends against the demonstrations.
+
+    The reproduction's motion window is cut by the rule that cut the demonstrations
+    (:func:`hsmmgmr.preprocess.motion_window` of the commanded reference's speed at the skill's
+    ``trim_rest`` fraction of its peak, from the policy's trace); ``motion_window_s`` is its
+    length and ``phase_lag_s`` that minus the demonstrations' mean window (``skill.duration_``).
+    The policy's own end (``motion_ended_at_s``, when the filter leaves the final state) comes
+    later by construction: the filter leaves the final state only when its duration runs out.
+    None for policies without an HSMM trace (condition 1's replays)."""
+    from hsmmgmr.preprocess import motion_window
+
+    skill = getattr(pol, "skill", None)
+    tr = getattr(pol, "trace_", None)
+    if skill is None or not tr or len(tr.get("t", ())) < 2:
+        return {"motion_window_s": None, "phase_lag_s": None}
+    t = np.asarray(tr["t"], dtype=np.float64)
+    speed = np.linalg.norm(np.asarray(tr["dq_cmd"], dtype=np.float64), axis=1)
+    a, b = motion_window(speed, skill.trim_rest if skill.trim_rest is not None else 0.05)
+    dur = float(t[b - 1] - t[a])
+    return {"motion_window_s": dur, "phase_lag_s": dur - float(skill.duration_)}
 
 
 def _policies(cfg: StudyConfig, skill, demos, ks, preset):

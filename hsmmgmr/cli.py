@@ -36,6 +36,7 @@ __all__ = ["main", "build_parser"]
 
 PROG = "hsmmgmr"
 DEFAULT_N_ITER = 100  # = hsmmgmr.skill.DEFAULT_N_ITER (a test checks; not imported: fast --help)
+REPRODUCTIONS = ("gmr", "lqt")  # = hsmmgmr.skill.REPRODUCTIONS (a test checks, as above)
 # The sub-commands import the toolkit (JAX, MuJoCo, Pinocchio: seconds) inside their functions,
 # so that --help, --version and usage errors answer at once.
 
@@ -165,6 +166,7 @@ def _cmd_fit(args) -> int:
         n_iter=args.iter,
         seed=args.seed,
         verbose=_stderr_is_terminal(),  # a tqdm bar per model; else one line per model
+        reproduction=args.reproduction,
     )
     skill.fit(
         demos,
@@ -251,8 +253,15 @@ def _cmd_reproduce(args) -> int:
             f"samples lie within {limit:.3g}); the demonstrations start near "
             f"{','.join(f'{v:.3g}' for v in skill.q_start_)} rad"
         )
+    policy = make_policy(
+        "3",
+        skill,
+        # as in the studies: hold the reference from 1.25 x the longest demonstration on
+        horizon=None if args.simulate is None else 1.25 * float(np.max(skill.durations_)),
+        reproduction=args.reproduction,
+    )
     if args.simulate is None:
-        r = reproduce_kinematic(skill, q0, duration=args.duration)
+        r = reproduce_kinematic(skill, q0, duration=args.duration, policy=policy)
         demo = Demonstration(time=r["time"], q=r["q"], dq=r["dq"], k=r["k"])
         write_demo(args.out, demo)
         acted = {k: v for k, v in r["guards"].items() if v}
@@ -271,8 +280,6 @@ def _cmd_reproduce(args) -> int:
         )
     task = ButtonTask() if args.simulate == "button" else BoxTask()
     duration = args.duration if args.duration is not None else float(task.duration)
-    # As in the studies: hold the reference from 1.25 x the longest demonstration on.
-    policy = make_policy("3", skill, horizon=1.25 * float(np.max(skill.durations_)))
     log = rollout(task, policy, duration=duration, q0=q0)
     demo = Demonstration(
         time=np.asarray(log.time),
@@ -450,6 +457,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="initialisation seed (default 0)")
     p.add_argument("--out", required=True, metavar="model.npz", help="output model file")
     p.add_argument(
+        "--reproduction",
+        choices=REPRODUCTIONS,
+        default="gmr",
+        help="the skill's default reproduction, saved with it: 'gmr' = the paper's eq. 20 "
+        "(GMR velocity integrated), 'lqt' = the predicted state sequence tracked by a "
+        "receding-horizon LQT (docs/models.md); default gmr",
+    )
+    p.add_argument(
         "--reference",
         choices=("auto", "measured", "equilibrium"),
         default="auto",
@@ -487,6 +502,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--video", metavar="out.gif", help="with --simulate: render the rollout (GIF or MP4)"
+    )
+    p.add_argument(
+        "--reproduction",
+        choices=REPRODUCTIONS,
+        help="'gmr' (eq. 20) or 'lqt' (tracking of the predicted state sequence); default: "
+        "the one the skill was fitted with",
     )
     p.add_argument("--out", required=True, metavar="traj.csv", help="output trajectory CSV")
     p.set_defaults(func=_cmd_reproduce)

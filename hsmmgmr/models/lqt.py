@@ -108,9 +108,14 @@ def mixture_reference(
         mu_k = mu_k + np.asarray(offsets, dtype=np.float64)
     S_k = np.asarray(covs, dtype=np.float64)
     K, n = mu_k.shape
-    second = S_k + mu_k[:, :, None] * mu_k[:, None, :]
     mu = h @ mu_k
-    cov = (h @ second.reshape(K, n * n)).reshape(-1, n, n) - mu[:, :, None] * mu[:, None, :]
+    # centred form sum_i h_i (Sigma_i + (mu_i - mu)(mu_i - mu)^T): the raw second moment minus
+    # mu mu^T cancels catastrophically where the means are large against the covariances
+    # (joint angles of ~1 rad, velocity variances of 1e-6 rad^2/s^2)
+    dm = mu_k[None, :, :] - mu[:, None, :]  # (H, K, n)
+    cov = (h @ S_k.reshape(K, n * n)).reshape(-1, n, n) + np.einsum(
+        "tk,tki,tkj->tij", h, dm, dm
+    )
     return mu, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
 

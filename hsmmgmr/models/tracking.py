@@ -28,14 +28,23 @@ from hsmmgmr.models.online import HSMMFilter, _finite_input
 if TYPE_CHECKING:
     from hsmmgmr.models.hsmm import HSMM
 
-__all__ = ["OnlineTracker", "default_horizon", "default_control_cost"]
+__all__ = ["OnlineTracker", "default_control_cost", "default_horizon", "expected_durations"]
+
+
+def expected_durations(model: HSMM) -> np.ndarray:
+    """(K,) each state's expected duration [samples] under its duration pmf on 1..d_max (the
+    Gaussian's mean parameter is not one: a state the demonstrations hardly use can have a
+    negative mean, whose pmf puts its mass at d = 1)."""
+    pmf = model.duration_pmf()  # (d_max, K)
+    return np.arange(1, pmf.shape[0] + 1) @ pmf
 
 
 def default_horizon(model: HSMM) -> int:
-    """H [samples]: the mean of the states' expected durations (rounded, at least 2), so the
-    plan sees the end of the current state and the start of the next. On 2Dletters the
-    closed loop hardly depends on it between 1x and 2.5x this (docs/models.md)."""
-    return max(2, int(round(float(np.mean(model.params_.dur_mean)))))
+    """H [samples]: the mean of the states' expected durations (:func:`expected_durations`;
+    rounded, at least 2), so the plan sees the end of the current state and the start of the
+    next. On 2Dletters the closed loop hardly depends on it between 0.6x and 2.5x this
+    (docs/models.md)."""
+    return max(2, int(round(float(np.mean(expected_durations(model))))))
 
 
 def default_control_cost(
@@ -51,7 +60,7 @@ def default_control_cost(
     demonstrations agree with each other."""
     p = model.params_
     Svv = np.asarray(p.covs)[:, vel_dims][:, :, vel_dims]
-    w = np.asarray(p.dur_mean, dtype=np.float64)
+    w = expected_durations(model)
     S = np.einsum("k,kij->ij", w / w.sum(), Svv)
     R = dt * dt * np.linalg.inv(S)
     return 0.5 * (R + R.T)

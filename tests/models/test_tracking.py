@@ -69,12 +69,14 @@ def test_measured_velocity_and_start():
 
 
 def test_default_rules():
-    """H = the mean expected state duration; R = dt^2 (sum_i w_i Sigma_vv,i)^-1 with the
-    expected durations as weights."""
+    """H = the mean expected state duration (under the duration pmf); R = dt^2 (sum_i w_i
+    Sigma_vv,i)^-1 with the expected durations as weights."""
     m = _model()
     p = m.params_
-    assert default_horizon(m) == max(2, int(round(np.mean(p.dur_mean))))
-    w = p.dur_mean / p.dur_mean.sum()
+    pmf = m.duration_pmf()
+    ed = np.array([sum((d + 1) * pmf[d, i] for d in range(pmf.shape[0])) for i in range(5)])
+    assert default_horizon(m) == max(2, int(round(np.mean(ed))))
+    w = ed / ed.sum()
     S = sum(w[i] * p.covs[i][2:, 2:] for i in range(len(w)))
     np.testing.assert_allclose(
         default_control_cost(m, np.array([2, 3]), 0.05), 0.05**2 * np.linalg.inv(S), rtol=1e-12

@@ -1,0 +1,106 @@
+"""The tracking reproduction on the skill's runtime path: Skill(reproduction="lqt"), the
+ImpedancePolicy's lqt ticks (against the tracker they run), saving, and the CLI's flag."""
+
+import numpy as np
+import pytest
+
+from hsmmgmr.policies import HSMMStiffness, ImpedancePolicy, make_policy, reproduce_kinematic
+from hsmmgmr.skill import REPRODUCTIONS, Skill
+from tests.test_policies import _demos
+
+
+@pytest.fixture(scope="module")
+def skill():
+    times, qs, ks = _demos()
+    return Skill(
+        n_states_motion=4, n_states_stiffness=5, n_iter=10, reproduction="lqt"
+    ).fit_arrays(times, qs, ks)
+
+
+def test_cli_lists_the_skill_reproductions():
+    from hsmmgmr import cli
+
+    assert cli.REPRODUCTIONS == REPRODUCTIONS == ("gmr", "lqt")
+    with pytest.raises(ValueError, match="reproduction"):
+        Skill(reproduction="mpc")
+
+
+def test_policy_ticks_are_the_trackers_plan(skill):
+    """At every dt_ the policy re-plans with the skill's tracker from the reference's own state
+    [q_cmd, dq_cmd] (the filter reads the measured q); between ticks the reference follows that
+    plan's first step exactly (q_k + v_k s + u s^2 / 2, v_k + u s): called at 4x the rate, the
+    policy's output at each tick equals the tracker's plan of the previous one."""
+    pol = ImpedancePolicy(skill, HSMMStiffness(skill))
+    assert pol.reproduction == "lqt"
+    tr = skill.motion_tracker()
+    rng = np.random.default_rng(0)
+    dt = skill.dt_
+    q = skill.q_start_.copy()
+    x, v = q.copy(), np.zeros(3)
+    for k in range(60):
+        meas = q + 0.002 * rng.normal(size=3)  # the measured angles off the reference
+        if k == 0:
+            x = meas.copy()  # the reference starts where the arm is
+        for j in range(4):
+            t = k * dt + j * dt / 4
+            q_cmd, dq_cmd, kk = pol(meas, np.zeros(3), t)
+            if j == 0:
+                np.testing.assert_allclose(q_cmd, x, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(dq_cmd, v, rtol=0, atol=1e-12)
+                xn, vn = tr.step(meas, start=np.concatenate([x, v]))
+                u = tr.u_
+            else:
+                s = j * dt / 4
+                np.testing.assert_allclose(q_cmd, x + v * s + 0.5 * u * s * s, atol=1e-12)
+                np.testing.assert_allclose(dq_cmd, v + u * s, atol=1e-12)
+            assert np.all(kk >= skill.k_min_ - 1e-12) and np.all(kk <= skill.k_max_ + 1e-12)
+        x, v = xn, vn
+        q = q_cmd
+    assert all(n == 0 for n in pol.guards().values())
+
+
+def test_lqt_refuses_the_gmr_bounds(skill):
+    for kw in ({"windup_margin": 0.05}, {"speed_limit": 2.0}, {"joint_margin": 0.1}):
+        with pytest.raises(ValueError, match="'lqt' tracker runs without"):
+            ImpedancePolicy(skill, HSMMStiffness(skill), **kw)
+    # the paper's eq. 20 is still there, with its anti-windup by default
+    pol = make_policy("3", skill, reproduction="gmr")
+    assert pol.reproduction == "gmr" and pol._e_max is not None
+
+
+def test_kinematic_reproduction_reaches_the_demonstrated_end(skill):
+    """Perfect tracking of the plan from the demonstrations' start: the reproduction ends near
+    their mean end pose (the tracker's attractor), with no bound acting."""
+    times, qs, _ = _demos()
+    out = reproduce_kinematic(skill, skill.q_start_, duration=2.5)
+    end = np.mean([q[-1] for q in qs], axis=0)
+    assert np.linalg.norm(out["q"][-1] - end) < 0.05
+    assert all(v == 0 for v in out["guards"].values())
+
+
+def test_save_load_keeps_the_reproduction_and_lead(skill, tmp_path):
+    p = skill.save(tmp_path / "s.npz")
+    sk2 = Skill.load(p)
+    assert sk2.reproduction == "lqt"
+    np.testing.assert_array_equal(sk2.lead_mean_per_state_, skill.lead_mean_per_state_)
+    a = reproduce_kinematic(skill, skill.q_start_, duration=1.0)
+    b = reproduce_kinematic(sk2, skill.q_start_, duration=1.0)
+    np.testing.assert_array_equal(a["q"], b["q"])
+
+
+def test_cli_reproduce_with_lqt(skill, tmp_path, capsys):
+    from hsmmgmr.cli import main
+    from hsmmgmr.data import read_demo
+
+    model = skill.save(tmp_path / "m.npz")
+    for repro in ("lqt", "gmr"):
+        out = tmp_path / f"{repro}.csv"
+        q0 = ",".join(f"{v:.6f}" for v in skill.q_start_)
+        rc = main(
+            ["reproduce", str(model), "--start", q0, "--out", str(out), "--duration", "1.0"]
+            + ["--reproduction", repro]
+        )
+        assert rc == 0
+        assert read_demo(out).n_joints == 3
+    a, b = read_demo(tmp_path / "lqt.csv"), read_demo(tmp_path / "gmr.csv")
+    assert not np.allclose(a.q, b.q)
