@@ -113,10 +113,18 @@ def integrate(velocity, x0, n: int, dt: float = DT, push: bool = False) -> np.nd
     return path
 
 
-def track(m, x0, n: int, push: bool = False) -> np.ndarray:
-    """(n, 2) path of the HSMM's online tracker (H and R by its rule): ``x_{t+1}`` is the
-    plan's next position from ``x_t``; ``push`` as :func:`integrate`."""
-    tr = m.online_tracker([0, 1], [2, 3], DT)
+def final_state(m, train) -> int:
+    """The state the training demonstrations end in (the skill's rule,
+    ``Skill.final_state_``): the most frequent argmax of ``end_state_probabilities``."""
+    ends = [int(np.argmax(m.end_state_probabilities(z, [0, 1]))) for z in train]
+    return int(np.bincount(ends).argmax())
+
+
+def track(m, x0, n: int, push: bool = False, final: int | None = None) -> np.ndarray:
+    """(n, 2) path of the HSMM's online tracker (H and R by its rule, the prediction stopped at
+    ``final``, :func:`final_state`): ``x_{t+1}`` is the plan's next position from ``x_t``;
+    ``push`` as :func:`integrate`."""
+    tr = m.online_tracker([0, 1], [2, 3], DT, final_state=final)
     path = np.empty((n, len(x0)))
     x = np.array(x0, dtype=np.float64)
     for t in range(n):
@@ -208,7 +216,9 @@ def open_loop(m, train, test) -> dict:
     }
 
 
-def closed_loop(m, gmm, dmp, test, contracting: bool = False, push: bool = False) -> dict:
+def closed_loop(
+    m, gmm, dmp, test, contracting: bool = False, push: bool = False, final: int | None = None
+) -> dict:
     """Reproduced paths (HSMM online regressor, HSMM tracker, time-free GMR, DMP) and their
     metrics; ``contracting``: the HSMM's gains projected
     (``hsmmgmr.models.gmr.contracting_factors``); ``push``: the pushed closed loops."""
@@ -217,7 +227,7 @@ def closed_loop(m, gmm, dmp, test, contracting: bool = False, push: bool = False
     r = m.online_regressor([0, 1], [2, 3], contracting=contracting)
     paths = {
         "hsmm": integrate(r.step, x0, T, push=push),
-        "lqt": track(m, x0, T, push=push),
+        "lqt": track(m, x0, T, push=push, final=final),
         "gmr": integrate(lambda x: gmm.predict(x[None], [0, 1], [2, 3])[0], x0, T, push=push),
         "dmp": dmp[0].rollout(dmp[1], y0=x0),  # goal: the mean training goal (dmp.goal_)
     }
@@ -237,14 +247,15 @@ def evaluate_letter(name: str, data=DATA, n_iter: int = N_ITER, tol: float = TOL
     row["fit_s"] = time.perf_counter() - t0
     row.update(open_loop(m, train, test))
     gmm, dmp = fit_gmm(train), fit_dmp(train)
-    row.update(closed_loop(m, gmm, dmp, test))
+    fin = final_state(m, train)
+    row.update(closed_loop(m, gmm, dmp, test, final=fin))
     # contracting gains (the robot skill's default) on the same model
     cl = closed_loop(m, gmm, dmp, test, contracting=True)
     row["rmse_c"] = rmse(m.regress(test[:, :2], [0, 1], [2, 3], contracting=True), test[:, 2:])
     row["dtw_hsmm_c"], row["end_hsmm_c"] = cl["dtw_hsmm"], cl["end_hsmm"]
     # pushed sideways: the plain and contracting fields, the tracker, time-free GMR
     for c, tag in ((False, ""), (True, "_c")):
-        cl = closed_loop(m, gmm, dmp, test, contracting=c, push=True)
+        cl = closed_loop(m, gmm, dmp, test, contracting=c, push=True, final=fin)
         row[f"dtw_hsmm{tag}_push"], row[f"end_hsmm{tag}_push"] = cl["dtw_hsmm"], cl["end_hsmm"]
     row["dtw_lqt_push"], row["end_lqt_push"] = cl["dtw_lqt"], cl["end_lqt"]
     row["dtw_gmr_push"], row["end_gmr_push"] = cl["dtw_gmr"], cl["end_gmr"]

@@ -948,30 +948,43 @@ static PyObject* OnlineStep(PyObject*, PyObject* const* args, Py_ssize_t nargs) 
 // P(s_{t+tau} = i | z_1..z_t), tau = 1..n (docs/method.md section 4): ForwardStep continued
 // with every log-emission 0 (no observation ahead) on a copy of the state, which is left as it
 // was. A row is all 0 where no state can go on (every segment has run out of d_max).
+// online_predict(state, out, trans): the same with the transition matrix trans (K K) in place
+// of the model's for the steps ahead (the tracker stops the prediction at the state the
+// demonstrations end in: its row is 0).
 static PyObject* OnlinePredict(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   FlushDenormals ftz;
-  Online* on = nargs == 2 ? GetOnline(args[0]) : nullptr;
+  Online* on = (nargs == 2 || nargs == 3) ? GetOnline(args[0]) : nullptr;
   if (on == nullptr) {
-    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_predict(state, out)");
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "online_predict(state, out[, trans])");
     return nullptr;
   }
   const int64_t K = on->K, Dm = on->Dm;
   const Py_ssize_t n = PyObject_Length(args[1]);
   if (n < 0) return nullptr;
-  Py_buffer vh;
+  Py_buffer vh, vt;
   if (!GetF64(args[1], n * K, true, "out", &vh)) return nullptr;
+  const double* trans = on->trans.data();
+  const bool own = nargs == 3 && args[2] != Py_None;
+  if (own) {
+    if (!GetF64(args[2], K * K, false, "trans", &vt)) {
+      PyBuffer_Release(&vh);
+      return nullptr;
+    }
+    trans = static_cast<const double*>(vt.buf);
+  }
   std::vector<double> rbuf(on->rbuf), V(on->V), work(on->work), a(K), o(K), lb(K, 0.0);
   std::vector<Ring> rings(on->rings);
   for (int64_t i = 0; i < K; ++i) rings[i].buf = rbuf.data() + i * 2 * Dm;
   FwdState st{rbuf.data(), rings.data(), V.data(), work.data()};
   double* h = static_cast<double*>(vh.buf);
   for (Py_ssize_t t = 0; t < n; ++t) {
-    ForwardStep(lb.data(), on->trans.data(), on->tb, K, Dm, &st, a.data(), o.data());
+    ForwardStep(lb.data(), trans, on->tb, K, Dm, &st, a.data(), o.data());
     double so = 0.0;
     for (int64_t i = 0; i < K; ++i) so += o[i];
     for (int64_t i = 0; i < K; ++i) h[t * K + i] = so > 0.0 ? o[i] / so : 0.0;
   }
   PyBuffer_Release(&vh);
+  if (own) PyBuffer_Release(&vt);
   Py_RETURN_NONE;
 }
 

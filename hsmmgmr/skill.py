@@ -605,8 +605,8 @@ class Skill:
     def motion_tracker(self, horizon: int | None = None, control_cost=None):
         """Model 1's receding-horizon tracker as the ``"lqt"`` policies run it
         (:meth:`hsmmgmr.models.HSMM.online_tracker` on ``[q, dq]`` with step ``dt_``, the
-        position targets shifted by ``lead_mean_per_state_``; H and R by the model's rule
-        when None)."""
+        position targets shifted by ``lead_mean_per_state_``, the prediction stopped at
+        ``final_state_``; H and R by the model's rule when None)."""
         self.check_fitted()
         return self.motion_model_.online_tracker(
             self.q_dims,
@@ -615,6 +615,7 @@ class Skill:
             horizon=horizon,
             control_cost=control_cost,
             position_offsets=self.lead_mean_per_state_,
+            final_state=self.final_state_,
         )
 
     # ------------------------------------------------------------------ persistence

@@ -528,6 +528,7 @@ class HSMM:
         horizon: int | None = None,
         control_cost: ArrayLike | float | None = None,
         position_offsets: ArrayLike | None = None,
+        final_state: int | None = None,
     ) -> OnlineTracker:
         """Receding-horizon LQT of the predicted state sequence: ``tr.step(x, v=None) ->
         (x_next, v_next)`` (docs/method.md §4, :class:`hsmmgmr.models.tracking.OnlineTracker`).
@@ -541,6 +542,8 @@ class HSMM:
         control_cost : R (d, d) or a scalar; None -> ``dt^2`` times the inverse of the
             states' mean velocity covariance (:func:`.tracking.default_control_cost`).
         position_offsets : optional (K, d) added to the states' position means.
+        final_state : the state the demonstrations end in (its transitions are not followed
+            in the prediction); None: follow every transition.
         """
         self._check_fitted()
         return OnlineTracker(
@@ -551,6 +554,7 @@ class HSMM:
             horizon=horizon,
             control_cost=control_cost,
             position_offsets=position_offsets,
+            final_state=final_state,
         )
 
     def regress(

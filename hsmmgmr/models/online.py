@@ -161,10 +161,12 @@ class ForwardRecursion:
             return np.zeros(self._K), -math.inf
         return occ / so, float(ell)
 
-    def predict(self, n_steps: int) -> np.ndarray:
+    def predict(self, n_steps: int, trans: np.ndarray | None = None) -> np.ndarray:
         """The predicted occupancy ``P(s_{t+tau} = i | z_1..z_t)``, tau = 1..``n_steps``
         (docs/method.md §4): the recursion continued with every log-emission 0 (no observation
-        ahead) on a copy of the state; the recursion itself is not advanced.
+        ahead) on a copy of the state; the recursion itself is not advanced. ``trans``: a
+        (K, K) C-contiguous float64 transition matrix for the steps ahead instead of the
+        model's.
 
         Returns
         -------
@@ -174,10 +176,14 @@ class ForwardRecursion:
         if n_steps == 0:
             return out
         if self.backend == "ffi":
-            self._kernel.online_predict(self._state, out)
+            self._kernel.online_predict(self._state, out, trans)
             return out
+        tab = self._tab
+        if trans is not None:
+            with x64():
+                tab = tab._replace(trans=jnp.asarray(trans, dtype=jnp.float64))
         with x64():
-            occ = filt.forward_predict(self._tab, self._carry, n_steps)
+            occ = filt.forward_predict(tab, self._carry, n_steps)
         out[:] = np.asarray(occ, dtype=np.float64)
         return out
 
@@ -292,7 +298,7 @@ class HSMMFilter:
             )
         return _finite_input(x)
 
-    def predict(self, n_steps: int) -> np.ndarray:
+    def predict(self, n_steps: int, final_state: int | None = None) -> np.ndarray:
         """Predicted occupancy ``h_{t+tau|t}(i) = P(s_{t+tau} = i | x_1..x_t)``, tau = 1..n_steps.
 
         The filter's own recursion continued from its current duration state with no
@@ -303,6 +309,11 @@ class HSMMFilter:
         Parameters
         ----------
         n_steps : number of steps ahead (>= 0), in samples of the model.
+        final_state : optional state whose segments ending after t do not transition on (the
+            state the demonstrations end in: its row of the transition matrix was learned from
+            no data). A row is then the occupancy of the sequences that have not ended, all 0
+            once every one has. (A segment of it that ends at t itself has already passed its
+            mass on: that is the filter's state.)
 
         Returns
         -------
@@ -315,7 +326,20 @@ class HSMMFilter:
         """
         if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 0:
             raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
-        return self.recursion.predict(int(n_steps))
+        if final_state is None:
+            return self.recursion.predict(int(n_steps))
+        if (
+            isinstance(final_state, bool)
+            or not isinstance(final_state, int | np.integer)
+            or not 0 <= final_state < self.n_states
+        ):
+            raise ValueError(
+                f"final_state must be a state index in 0..{self.n_states - 1}, got "
+                f"{final_state!r}"
+            )
+        trans = self.trans.copy()
+        trans[final_state] = 0.0
+        return self.recursion.predict(int(n_steps), trans)
 
     def log_emissions(self, x: np.ndarray) -> np.ndarray:
         """(K,) ``log N(x; mu_i^x, Sigma_i^xx)`` of one (Din,) input vector [nats]."""

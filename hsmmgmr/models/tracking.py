@@ -83,6 +83,11 @@ class OnlineTracker:
         :func:`default_control_cost`.
     position_offsets : optional (K, d) added to the states' position means in the reference
         (the skill's lead of the commanded reference over the measured angles, per state).
+    final_state : the state the demonstrations end in, or None: the prediction does not follow
+        its transitions (learned from no data, :meth:`HSMMFilter.predict`), and once the
+        filter's most likely state has become it (after another state was) the plan stays on
+        its Gaussian (``reached_final_``), instead of wandering into the states its row points
+        to.
 
     Attributes
     ----------
@@ -92,9 +97,9 @@ class OnlineTracker:
     compiled : whether the Riccati recursion runs compiled (the model's backend is the
         compiled kernel) or as :func:`hsmmgmr.models.lqt.lqt_riccati`.
     h_ : (K,) filtered state of the last step; occupancy_ : (H, K) its prediction;
-    reference_ : (H', 2d) the planned reference ``mu_tau`` (H' < H where the prediction runs
-    out of mass: the model describes nothing after the end of its last possible segment);
-    u_ : (d,) the applied acceleration.
+    reached_final_ : whether the filter's most likely state has been ``final_state``;
+    reference_ : (H, 2d) the planned reference ``mu_tau`` (rows past the end of the last
+    possible segment repeat the last one with mass); u_ : (d,) the applied acceleration.
     """
 
     def __init__(
@@ -106,6 +111,7 @@ class OnlineTracker:
         horizon: int | None = None,
         control_cost: ArrayLike | float | None = None,
         position_offsets: ArrayLike | None = None,
+        final_state: int | None = None,
     ) -> None:
         pos_dims = np.asarray(pos_dims)
         vel_dims = np.asarray(vel_dims)
@@ -154,6 +160,15 @@ class OnlineTracker:
                     f"position_offsets must be finite ({K}, {d}) values, got shape {off.shape}"
                 )
             self._offsets[:, :d] = off
+        if final_state is not None and not (
+            isinstance(final_state, int | np.integer)
+            and not isinstance(final_state, bool)
+            and 0 <= final_state < K
+        ):
+            raise ValueError(
+                f"final_state must be a state index in 0..{K - 1} or None, got {final_state!r}"
+            )
+        self.final_state = None if final_state is None else int(final_state)
         self.n_pos = d
         self.dt = dt
         self.horizon = int(horizon)
@@ -169,6 +184,8 @@ class OnlineTracker:
         self.filter.reset()
         self._v = np.zeros(self.n_pos)
         self.h_ = None
+        self.reached_final_ = False
+        self._left_start = False
         self.occupancy_ = None
         self.reference_ = None
         self.u_ = None
@@ -216,21 +233,36 @@ class OnlineTracker:
             vv = self._v if v is None else self._vector(v, "v")
             xi0 = np.concatenate([x, vv])
         self.h_ = self.filter.step(x)
-        occ = self.filter.predict(self.horizon)
-        # the model predicts nothing after a row without mass (every segment has run out of
-        # d_max): the plan ends there; with no row at all the acceleration is 0
-        n_ok = int(np.argmin(np.append(occ.sum(axis=1) > 0.0, False)))
-        if n_ok == 0:
-            mu, u0 = occ[:0], np.zeros(self.n_pos)
+        f = self.final_state
+        if f is not None:
+            # reached when f becomes the most likely state after another one was: a start in
+            # f (start and end postures alike, letter O) is not the end
+            top = int(np.argmax(self.h_))
+            self.reached_final_ |= top == f and self._left_start
+            self._left_start |= top != f
+        if self.reached_final_:
+            # the demonstrations end in f: after the belief has reached it the plan stays on
+            # its Gaussian (whose x-v coupling brings the arm to rest where they did) however
+            # the filter's belief decays once f's duration runs out
+            occ = np.zeros((self.horizon, self.filter.n_states))
+            occ[:, f] = 1.0
         else:
-            mu, cov = mixture_reference(occ[:n_ok], self._means, self._covs, self._offsets)
-            Q = np.linalg.inv(cov)
-            Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
-            if self.compiled:
-                u0 = np.empty(self.n_pos)
-                _ffi.kernel().lqt_first(self.A, self.B, mu, Q, self.control_cost, xi0, u0)
-            else:
-                u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
+            occ = self.filter.predict(self.horizon, final_state=f)
+        # The model describes nothing after the end of its last possible segment (rows
+        # without mass): the plan holds the last reference it has there (the current belief
+        # when not even the next sample has one), so the attractor stays.
+        has = occ.sum(axis=1) > 0.0
+        if not has.all():
+            n_ok = int(np.argmin(has))
+            occ[n_ok:] = occ[n_ok - 1] if n_ok > 0 else self.h_
+        mu, cov = mixture_reference(occ, self._means, self._covs, self._offsets)
+        Q = np.linalg.inv(cov)
+        Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
+        if self.compiled:
+            u0 = np.empty(self.n_pos)
+            _ffi.kernel().lqt_first(self.A, self.B, mu, Q, self.control_cost, xi0, u0)
+        else:
+            u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
         xi1 = self.A @ xi0 + self.B @ u0
         d = self.n_pos
         self.occupancy_, self.reference_, self.u_ = occ, mu, u0

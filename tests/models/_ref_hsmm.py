@@ -164,10 +164,11 @@ def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
     return out
 
 
-def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max):
+def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max, final_state=None):
     """(n, K) ``P(s_{t+tau} = i | x_1..x_t)``, tau = 1..n, t = len(x) (0 rows: from the start),
     by enumerating every segmentation of 1..t+tau whose last segment is still running at t+tau
-    (weight S(d)); samples after t carry no observation (log-emission 0)."""
+    (weight S(d)); samples after t carry no observation (log-emission 0). ``final_state``: a
+    segment of that state ending after t has no successor (such segmentations weigh 0)."""
     x = np.atleast_2d(x)
     T = x.shape[0]
     K = len(pi)
@@ -182,6 +183,10 @@ def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max):
     for tau in range(1, n + 1):
         terms = [[] for _ in range(K)]
         for st, du in _segmentations(T + tau, K, d_max):
+            if final_state is not None:
+                ends = np.cumsum(du)[:-1]  # the end of every segment but the last
+                if any(s_ == final_state and e > T for s_, e in zip(st[:-1], ends, strict=True)):
+                    continue
             terms[st[-1]].append(_segmentation_logp(st, du, lpi, lA, lb, lp, ls))
         row = np.array([logsumexp(tt) if tt else -np.inf for tt in terms])
         out[tau - 1] = np.exp(row - logsumexp(row))

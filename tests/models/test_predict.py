@@ -37,6 +37,12 @@ def test_predict_equals_brute_force(K, D, d_max, T, n, backend):
         ref = brute_force_predicted(x[:t], n, *par, d_max)
         np.testing.assert_allclose(pred, ref, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(f.predict(n), pred, rtol=0, atol=0)  # state unchanged
+        # the final state's segments ending after t have no successor
+        fin = f.predict(n, final_state=K - 1)
+        with np.errstate(invalid="ignore"):
+            ref = brute_force_predicted(x[:t], n, *par, d_max, final_state=K - 1)
+        np.testing.assert_allclose(fin, np.nan_to_num(ref), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(f.predict(n), pred, rtol=0, atol=0)
         if t < T:
             f.step(x[t])
 
@@ -83,4 +89,7 @@ def test_predict_rejects_bad_n_steps():
     for bad in (-1, 2.5, True, "3"):
         with pytest.raises(ValueError, match="n_steps"):
             f.predict(bad)
+    for bad in (-1, 3, 1.0, True):
+        with pytest.raises(ValueError, match="final_state"):
+            f.predict(2, final_state=bad)
     assert f.predict(0).shape == (0, 3)
