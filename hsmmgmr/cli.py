@@ -12,6 +12,8 @@ Sub-commands::
     hsmmgmr compare RESULTS.json...
     hsmmgmr plot model.npz DEMOS... --out DIR
     hsmmgmr check DEMOS...
+    hsmmgmr import SOURCE... --out DIR (ROS bags: --joints TOPIC [--wrench TOPIC] [--emg TOPIC];
+                XDF: --joint-stream NAME [--emg-stream NAME] [--marker-stream NAME]) [--segment ..]
 
 DEMOS may name files or folders (every ``*.csv`` in a folder, sorted). Without ``--urdf`` the
 robot model is the built-in Panda (7 joints); demonstrations of another arm need
@@ -352,6 +354,115 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_import(args) -> int:
+    """``hsmmgmr import``: one CSV per demonstration of each ROS bag / XDF recording."""
+    import re
+    from pathlib import Path
+
+    from hsmmgmr.data import read_demo
+    from hsmmgmr.io import (
+        MissingExtraError,
+        bag_format,
+        demo_file_names,
+        parse_segment_times,
+        read_bag,
+        read_xdf,
+        write_demos,
+    )
+
+    number = r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*"
+    times = None
+    if args.segment is not None and re.fullmatch(
+        f"{number}:{number}(?:,{number}:{number})*", args.segment
+    ):
+        times = parse_segment_times(args.segment)
+    kinds, stems = [], {}
+    for src in args.sources:
+        is_xdf = Path(src).suffix.lower() in (".xdf", ".xdfz") or str(src).endswith(".xdf.gz")
+        if not is_xdf and bag_format(src) is None:
+            if not Path(src).exists():
+                raise FileNotFoundError(f"no such file: {src}")
+            raise _UsageError(
+                f"{src}: not a ROS bag (.bag, a ROS 2 bag folder, .mcap, .db3) or an .xdf file"
+            )
+        if not is_xdf and args.joints is None:
+            raise _UsageError(f"{src} is a ROS bag: give its JointState topic with --joints TOPIC")
+        if is_xdf and args.joint_stream is None:
+            raise _UsageError(
+                f"{src} is an XDF file: give the joint stream with --joint-stream NAME"
+            )
+        if is_xdf and args.segment is not None and times is None:
+            raise _UsageError(
+                "an XDF session is cut by --marker-stream NAME or --segment START:STOP"
+            )
+        if is_xdf and args.marker_stream is not None and times is not None:
+            raise _UsageError("give --marker-stream or --segment START:STOP, not both")
+        stem = demo_file_names(src, 1, False)[0]
+        if stem in stems:
+            raise _UsageError(f"{stems[stem]} and {src} would both write {stem}; import them apart")
+        stems[stem] = src
+        kinds.append("xdf" if is_xdf else "bag")
+    common = dict(
+        joint_names=args.joint_names,
+        urdf=args.urdf,
+        emg_channels=args.emg_channels,
+        emg_offset=args.emg_offset,
+        max_gap=args.max_gap,
+    )
+    failed = 0
+    for src, kind in zip(args.sources, kinds, strict=True):
+        try:
+            if kind == "bag":
+                demos = read_bag(
+                    src,
+                    args.joints,
+                    wrench=args.wrench,
+                    emg=args.emg,
+                    segment=times if times is not None else args.segment,
+                    stamps=args.stamps,
+                    **common,
+                )
+            else:
+                demos = read_xdf(
+                    src,
+                    args.joint_stream,
+                    emg_stream=args.emg_stream,
+                    force_stream=args.force_stream,
+                    marker_stream=args.marker_stream,
+                    segment=times,
+                    **common,
+                )
+        except MissingExtraError as exc:
+            print(f"{PROG} import: error: {exc}", file=sys.stderr)
+            return 1
+        except (ValueError, FileNotFoundError) as exc:  # RecordingError: file, topic and time
+            if args.debug:
+                raise
+            print(f"{PROG} import: error: {' '.join(str(exc).split())}", file=sys.stderr)
+            failed += 1
+            continue
+        names = demo_file_names(
+            src, len(demos), args.segment is not None or bool(args.marker_stream)
+        )
+        for d, path in zip(demos, write_demos(demos, args.out, names), strict=True):
+            read_demo(path)  # what check / fit will read: the same validation, now
+            extras = ["force" if d.force is not None else "", "dq" if d.dq is not None else ""]
+            emg = (
+                f"sEMG {', '.join(d.emg_columns)} ({d.emg_time.size} samples, "
+                f"{d.metadata.get('fs_emg')} Hz)"
+                if d.has_emg
+                else "no sEMG"
+            )
+            print(
+                f"{src} [{d.metadata['segment']}] -> {path}: {d.n_joints} joints "
+                f"({d.metadata.get('joint_names')}), {d.n_samples} samples over "
+                f"{d.duration:.4g} s ({d.metadata.get('fs_joint')} Hz)"
+                + "".join(f", {e}" for e in extras if e)
+                + f"; {emg}"
+            )
+    return 1 if failed else 0
+
+
 # ------------------------------------------------------------------------------- the parser
 def _add_robot_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("robot model (default: the built-in 7-joint Panda)")
@@ -474,6 +585,64 @@ def build_parser() -> argparse.ArgumentParser:
     p = _common(sub, "check", help="validate demonstrations and print what they hold")
     p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
     p.set_defaults(func=_cmd_check)
+
+    p = _common(
+        sub,
+        "import",
+        help="demonstration CSVs from ROS bags (ROS 1, ROS 2 MCAP/sqlite3) and XDF sessions",
+    )
+    p.add_argument(
+        "sources",
+        nargs="+",
+        metavar="SOURCE",
+        help="ROS 1 .bag, ROS 2 bag folder (or its .mcap/.db3), or .xdf (Lab Streaming Layer)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="folder: one CSV per demo")
+    g = p.add_argument_group("ROS bags")
+    g.add_argument("--joints", metavar="TOPIC", help="sensor_msgs/JointState topic (required)")
+    g.add_argument("--wrench", metavar="TOPIC", help="geometry_msgs/WrenchStamped topic: fx,fy,fz")
+    g.add_argument("--emg", metavar="TOPIC", help="raw sEMG, a numeric array message per sample")
+    g.add_argument(
+        "--stamps",
+        choices=("header", "log"),
+        default="header",
+        help="place messages at header.stamp (default) or at the bag's receive time",
+    )
+    g = p.add_argument_group("XDF (Lab Streaming Layer)")
+    g.add_argument("--joint-stream", metavar="NAME", help="joint-angle stream (required)")
+    g.add_argument("--emg-stream", metavar="NAME", help="raw sEMG stream")
+    g.add_argument("--force-stream", metavar="NAME", help="force stream (fx, fy, fz)")
+    g.add_argument("--marker-stream", metavar="NAME", help="markers that cut demonstrations")
+    g = p.add_argument_group("both")
+    g.add_argument(
+        "--joint-names", metavar="a,b,...", help="joints to read, in column order (q1..qn)"
+    )
+    g.add_argument("--urdf", metavar="FILE", help="the joints must be joints of this URDF")
+    g.add_argument(
+        "--emg-channels",
+        metavar="a,b=name,...",
+        help="sEMG channels to keep (src=name renames), or their names when unnamed",
+    )
+    g.add_argument(
+        "--emg-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="seconds added to the sEMG stamps to put them on the joints' clock (default 0)",
+    )
+    g.add_argument(
+        "--segment",
+        metavar="TOPIC|START:STOP,...",
+        help="cut into demonstrations: a Bool/Empty marker topic, or seconds from the start",
+    )
+    g.add_argument(
+        "--max-gap",
+        type=float,
+        default=2.5,
+        metavar="F",
+        help="longest interval inside a demo, in median sample intervals (default 2.5)",
+    )
+    p.set_defaults(func=_cmd_import)
 
     p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
     p.add_argument("model", metavar="model.npz")

@@ -16,16 +16,19 @@ from os import PathLike
 from pathlib import Path
 
 from hsmmgmr.data import Demonstration, write_demo
+from hsmmgmr.io._align import DEFAULT_MAX_GAP, parse_segment_times
 from hsmmgmr.io._common import EXTRA_HINT, MissingExtraError, RecordingError
 from hsmmgmr.io.bag import bag_format, read_bag
 from hsmmgmr.io.xdf import read_xdf
 
 __all__ = [
+    "DEFAULT_MAX_GAP",
     "EXTRA_HINT",
     "MissingExtraError",
     "RecordingError",
     "bag_format",
     "demo_file_names",
+    "parse_segment_times",
     "read_bag",
     "read_xdf",
     "write_demos",

@@ -319,7 +319,7 @@ def _demo(file, joints, force, emg, lo, hi, w, n_win, meta, absolute) -> Demonst
     t0 = float(tj[0])
     md = dict(meta)
     md["segment"] = f"{w + 1}/{n_win}"
-    md["segment_start_s"] = repr(t0)
+    md["segment_start_s"] = f"{t0:.9f}".rstrip("0").rstrip(".")
     if absolute is not None:
         md["source_time0"] = absolute(t0)
     md["fs_joint"] = _rate(tj)

@@ -22,6 +22,7 @@ Times in messages and segment times are seconds from the earliest stamp in the f
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Sequence
 from os import PathLike
@@ -62,6 +63,36 @@ def _labels(info: dict) -> list[str] | None:
         return None
     labels = [_first(c, "label").strip() if isinstance(c, dict) else "" for c in chans]
     return labels if any(labels) else None
+
+
+class _Collect(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def _load(pyxdf, file: str) -> list[dict]:
+    """``pyxdf.load_xdf`` with the clock offsets applied and the stamps as recorded; its log
+    warnings become one DataWarning each (but the note that a stream without ClockOffset
+    chunks has no clock segments, which says nothing about the data)."""
+    log = logging.getLogger("pyxdf.pyxdf")
+    handler, propagate = _Collect(), log.propagate
+    log.addHandler(handler)
+    log.propagate = False
+    try:
+        streams, _ = pyxdf.load_xdf(file, synchronize_clocks=True, dejitter_timestamps=False)
+    except Exception as exc:  # a third-party parser of a binary file: any failure is the file's
+        raise RecordingError(file, None, None, f"pyxdf cannot read it as XDF ({exc})") from None
+    finally:
+        log.removeHandler(handler)
+        log.propagate = propagate
+    for msg in handler.messages:
+        if "Segments and clock-segments differ" not in msg:
+            warnings.warn(DataWarning(f"{file}: pyxdf: {' '.join(msg.split())}"), stacklevel=3)
+    return streams
 
 
 def read_xdf(
@@ -130,10 +161,7 @@ def read_xdf(
     wanted_joints = joint_spec(
         joint_names, urdf, lambda m: RecordingError(file, f"stream {joint_stream!r}", None, m)
     )
-    try:
-        streams, _ = pyxdf.load_xdf(str(p), synchronize_clocks=True, dejitter_timestamps=False)
-    except Exception as exc:  # a third-party parser of a binary file: any failure is the file's
-        raise RecordingError(file, None, None, f"pyxdf cannot read it as XDF ({exc})") from None
+    streams = _load(pyxdf, file)
     stamped = [np.asarray(s["time_stamps"], dtype=np.float64) for s in streams]
     firsts = [float(t[0]) for t in stamped if t.size]
     if not firsts:

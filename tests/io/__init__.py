@@ -1,0 +1,1 @@
+"""Tests of hsmmgmr.io: demonstrations from ROS bags and XDF sessions."""
