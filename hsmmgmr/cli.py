@@ -441,9 +441,8 @@ def _cmd_import(args) -> int:
             print(f"{PROG} import: error: {' '.join(str(exc).split())}", file=sys.stderr)
             failed += 1
             continue
-        names = demo_file_names(
-            src, len(demos), args.segment is not None or bool(args.marker_stream)
-        )
+        cut = args.segment is not None or (kind == "xdf" and args.marker_stream is not None)
+        names = demo_file_names(src, len(demos), cut)
         for d, path in zip(demos, write_demos(demos, args.out, names), strict=True):
             read_demo(path)  # what check / fit will read: the same validation, now
             extras = ["force" if d.force is not None else "", "dq" if d.dq is not None else ""]

@@ -36,6 +36,8 @@ DEFAULT_MAX_GAP = 2.5
 # the anti-aliasing low-pass of the force: cut-off as a fraction of the joint rate
 _FORCE_CUTOFF = 0.4
 _FORCE_ORDER = 4
+# the filter's edge transient has died out after this many periods of its cut-off
+_SETTLE_CYCLES = 5
 
 
 @dataclass
@@ -118,7 +120,8 @@ def check_order(file, s: Stream) -> None:
             file,
             s.label,
             float(s.t[i]),
-            f"{what}; sample {i} of {s.t.size}. The importer neither sorts nor drops samples: "
+            f"{what}; sample {i + 1} of {s.t.size}. The importer neither sorts nor drops "
+            "samples: "
             "fix the recorder's stamps or cut this part out with --segment",
         )
 
@@ -299,7 +302,7 @@ def assemble(
                 "streams overlap the joints",
             )
         demos.append(
-            _demo(file, joints, force, emg, lo, hi, w, len(wins), metadata or {}, absolute)
+            _demo(file, joints, force, emg, lo, hi, w, len(wins), metadata or {}, absolute, max_gap)
         )
     return demos
 
@@ -314,7 +317,7 @@ def _rate(t: np.ndarray) -> str:
     return f"{1.0 / float(np.median(np.diff(t))):.6g}" if t.size > 1 else "nan"
 
 
-def _demo(file, joints, force, emg, lo, hi, w, n_win, meta, absolute) -> Demonstration:
+def _demo(file, joints, force, emg, lo, hi, w, n_win, meta, absolute, max_gap) -> Demonstration:
     tj = joints.t[lo : hi + 1]
     t0 = float(tj[0])
     md = dict(meta)
@@ -329,9 +332,22 @@ def _demo(file, joints, force, emg, lo, hi, w, n_win, meta, absolute) -> Demonst
             max(int(np.searchsorted(force.t, tj[0], side="right")) - 1, 0),
             min(int(np.searchsorted(force.t, tj[-1], side="left")), force.t.size - 1),
         )
-        tf, fv = force.t[slo : shi + 1], force.values[slo : shi + 1]
         fs_f, fs_j = 1.0 / force.period, 1.0 / joints.period
-        if fs_f > fs_j and fv.shape[0] > 1:
+        filtered = fs_f > fs_j and shi > slo
+        if filtered:
+            # run the filter through the force samples around the demonstration too, as far as
+            # they go on without a gap, so that its edge transient falls outside the demo (it
+            # stays where the force topic has no samples beyond the joints')
+            margin, limit = _SETTLE_CYCLES / (_FORCE_CUTOFF * fs_j), max_gap * force.period
+            ft = force.t
+            while slo > 0 and ft[slo] > tj[0] - margin and ft[slo] - ft[slo - 1] <= limit:
+                slo -= 1
+            while (
+                shi < ft.size - 1 and ft[shi] < tj[-1] + margin and ft[shi + 1] - ft[shi] <= limit
+            ):
+                shi += 1
+        tf, fv = force.t[slo : shi + 1], force.values[slo : shi + 1]
+        if filtered:
             fv = _lowpass(fv, fs_f, _FORCE_CUTOFF * fs_j)
             md["force_filter"] = (
                 f"zero-phase Butterworth low-pass order {_FORCE_ORDER} at "

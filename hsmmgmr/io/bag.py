@@ -148,9 +148,6 @@ def read_bag(
         )
     if stamps not in ("header", "log"):
         raise ValueError(f"stamps must be 'header' or 'log', got {stamps!r}")
-    wanted_joints = joint_spec(
-        joint_names, urdf, lambda m: RecordingError(file, f"topic {joints!r}", None, m)
-    )
     wanted_emg = parse_channel_spec(emg_channels)
     store = typesys.Stores.ROS1_NOETIC if fmt == "ROS 1 bag" else typesys.Stores.ROS2_HUMBLE
     try:
@@ -173,7 +170,12 @@ def read_bag(
         "joints_topic": joints,
     }
     jrec = raw[joints]
-    jstream = _joint_stream(file, joints, jrec, when(jrec), wanted_joints, meta)
+    tj = when(jrec)
+    # checked against the URDF here, at the first message, so that the error has a time
+    wanted_joints = joint_spec(
+        joint_names, urdf, lambda m: RecordingError(file, f"topic {joints!r}", float(tj[0]), m)
+    )
+    jstream = _joint_stream(file, joints, jrec, tj, wanted_joints, meta)
     force = None
     if wrench is not None:
         frec = raw[wrench]

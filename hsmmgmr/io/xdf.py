@@ -78,6 +78,13 @@ def _load(pyxdf, file: str) -> list[dict]:
     """``pyxdf.load_xdf`` with the clock offsets applied and the stamps as recorded; its log
     warnings become one DataWarning each (but the note that a stream without ClockOffset
     chunks has no clock segments, which says nothing about the data)."""
+    if not file.endswith((".xdfz", ".gz")):
+        # checked here: pyxdf leaves the file open when it refuses the magic bytes
+        with open(file, "rb") as f:
+            if f.read(4) != b"XDF:":
+                raise RecordingError(
+                    file, None, None, "not an XDF file (it does not start with 'XDF:')"
+                )
     log = logging.getLogger("pyxdf.pyxdf")
     handler, propagate = _Collect(), log.propagate
     log.addHandler(handler)
@@ -158,9 +165,6 @@ def read_xdf(
         raise FileNotFoundError(f"no such file: {file}")
     if marker_stream is not None and segment is not None:
         raise ValueError("give marker_stream or segment times, not both")
-    wanted_joints = joint_spec(
-        joint_names, urdf, lambda m: RecordingError(file, f"stream {joint_stream!r}", None, m)
-    )
     streams = _load(pyxdf, file)
     stamped = [np.asarray(s["time_stamps"], dtype=np.float64) for s in streams]
     firsts = [float(t[0]) for t in stamped if t.size]
@@ -212,6 +216,9 @@ def read_xdf(
     js, jt = find(joint_stream, "--joint-stream")
     jlabel = f"stream {joint_stream!r}"
     jx = values(js, jt, jlabel)
+    wanted_joints = joint_spec(
+        joint_names, urdf, lambda m: RecordingError(file, jlabel, float(jt[0]), m)
+    )
     idx, names = select_names(
         _labels(js["info"]),
         wanted_joints,

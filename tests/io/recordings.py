@@ -95,7 +95,8 @@ def write_bag(
     kind: str,
     *,
     duration: float = 4.5,
-    joint_start: float = 0.01,
+    joint_start: float = 0.2,
+    joint_stop: float | None = None,
     marker: str | None = "empty",
     marker_times: tuple[float, ...] = (2.25,),
     emg: str | None = "stamped",
@@ -124,7 +125,7 @@ def write_bag(
         stamp = T["builtin_interfaces/msg/Time"](sec=int(ns // 10**9), nanosec=int(ns % 10**9))
         return T["std_msgs/msg/Header"](**kw, stamp=stamp, frame_id="base")
 
-    jns = _grid(joint_start, duration, 10_000_000)
+    jns = _grid(joint_start, duration - 0.2 if joint_stop is None else joint_stop, 10_000_000)
     if joint_fault is not None and joint_fault[0] == "gap":
         keep = (_rel(jns) <= joint_fault[1]) | (_rel(jns) >= joint_fault[2])
         jns = jns[keep]
@@ -244,7 +245,9 @@ def write_session_xdf(
     """An XDF file of the same session: joints (100 Hz, robot PC clock), force (500 Hz, robot
     PC clock), sEMG (1 kHz, amplifier clock) and string markers (recorder clock); ClockOffset
     chunks every second give each device clock's known offset to the recorder."""
-    tj = TR0 + 0.01 + 0.01 * np.arange(int(round((duration - 0.01) / 0.01)) + 1)
+    # the joints start after and stop before the other streams (as in the bags): the force
+    # filter has samples to settle in around them
+    tj = TR0 + 0.2 + 0.01 * np.arange(int(round((duration - 0.4) / 0.01)) + 1)
     if joint_fault is not None and joint_fault[0] == "swap":
         i = joint_fault[1]
         tj[[i, i + 1]] = tj[[i + 1, i]]
