@@ -356,52 +356,40 @@ def _cmd_plot(args) -> int:
 
 def _cmd_import(args) -> int:
     """``hsmmgmr import``: one CSV per demonstration of each ROS bag / XDF recording."""
-    import re
     from pathlib import Path
 
     from hsmmgmr.data import read_demo
     from hsmmgmr.io import (
         MissingExtraError,
-        bag_format,
         demo_file_names,
-        parse_segment_times,
+        parse_segment,
         read_bag,
         read_xdf,
+        source_kind,
         write_demos,
     )
 
-    number = r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*"
-    times = None
-    if args.segment is not None and re.fullmatch(
-        f"{number}:{number}(?:,{number}:{number})*", args.segment
-    ):
-        times = parse_segment_times(args.segment)
+    segment = None if args.segment is None else parse_segment(args.segment)
     kinds, stems = [], {}
     for src in args.sources:
-        is_xdf = Path(src).suffix.lower() in (".xdf", ".xdfz") or str(src).endswith(".xdf.gz")
-        if not is_xdf and bag_format(src) is None:
+        kind = source_kind(src)
+        if kind is None:
             if not Path(src).exists():
                 raise FileNotFoundError(f"no such file: {src}")
-            raise _UsageError(
-                f"{src}: not a ROS bag (.bag, a ROS 2 bag folder, .mcap, .db3) or an .xdf file"
-            )
-        if not is_xdf and args.joints is None:
+            raise _UsageError(f"{src}: not a ROS bag (.bag, ROS 2 folder, .mcap, .db3) or .xdf")
+        if kind == "bag" and args.joints is None:
             raise _UsageError(f"{src} is a ROS bag: give its JointState topic with --joints TOPIC")
-        if is_xdf and args.joint_stream is None:
-            raise _UsageError(
-                f"{src} is an XDF file: give the joint stream with --joint-stream NAME"
-            )
-        if is_xdf and args.segment is not None and times is None:
-            raise _UsageError(
-                "an XDF session is cut by --marker-stream NAME or --segment START:STOP"
-            )
-        if is_xdf and args.marker_stream is not None and times is not None:
+        if kind == "xdf" and args.joint_stream is None:
+            raise _UsageError(f"{src} is an XDF file: give its joint stream, --joint-stream NAME")
+        if kind == "xdf" and isinstance(segment, str):
+            raise _UsageError("an XDF session is cut by --marker-stream NAME or --segment A:B,..")
+        if kind == "xdf" and args.marker_stream is not None and segment is not None:
             raise _UsageError("give --marker-stream or --segment START:STOP, not both")
         stem = demo_file_names(src, 1, False)[0]
         if stem in stems:
             raise _UsageError(f"{stems[stem]} and {src} would both write {stem}; import them apart")
         stems[stem] = src
-        kinds.append("xdf" if is_xdf else "bag")
+        kinds.append(kind)
     common = dict(
         joint_names=args.joint_names,
         urdf=args.urdf,
@@ -418,7 +406,7 @@ def _cmd_import(args) -> int:
                     args.joints,
                     wrench=args.wrench,
                     emg=args.emg,
-                    segment=times if times is not None else args.segment,
+                    segment=segment,
                     stamps=args.stamps,
                     **common,
                 )
@@ -429,7 +417,7 @@ def _cmd_import(args) -> int:
                     emg_stream=args.emg_stream,
                     force_stream=args.force_stream,
                     marker_stream=args.marker_stream,
-                    segment=times,
+                    segment=segment,
                     **common,
                 )
         except MissingExtraError as exc:
@@ -585,6 +573,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
     p.set_defaults(func=_cmd_check)
 
+    p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
+    p.add_argument("model", metavar="model.npz")
+    p.add_argument("--start", metavar="q1,...,qn", help="start joint angles [rad]")
+    p.add_argument("--start-from", metavar="DEMO.csv", help="start at the first pose of a demo")
+    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: longest demo)")
+    p.add_argument(
+        "--simulate",
+        choices=("button", "box"),
+        help="run it on the simulated Panda in that scene instead of kinematically",
+    )
+    p.add_argument(
+        "--video", metavar="out.gif", help="with --simulate: render the rollout (GIF or MP4)"
+    )
+    p.add_argument("--out", required=True, metavar="traj.csv", help="output trajectory CSV")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = _common(sub, "compare", help="tables of success, SCC and RMSE across results.json files")
+    p.add_argument("results", nargs="+", metavar="results.json")
+    p.set_defaults(func=_cmd_compare)
+
+    p = _common(sub, "plot", help="learned stiffness vs angle and vs time with the demos")
+    p.add_argument("model", metavar="model.npz")
+    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder for PNG figures")
+    p.add_argument("--joints", metavar="j1,j2", help="1-based joints to plot (default all)")
+    _add_emg_options(p)
+    p.set_defaults(func=_cmd_plot)
+
     p = _common(
         sub,
         "import",
@@ -598,7 +614,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="folder: one CSV per demo")
     g = p.add_argument_group("ROS bags")
-    g.add_argument("--joints", metavar="TOPIC", help="sensor_msgs/JointState topic (required)")
+    g.add_argument(
+        "--joints", metavar="TOPIC", help="sensor_msgs/JointState topic (required for bags)"
+    )
     g.add_argument("--wrench", metavar="TOPIC", help="geometry_msgs/WrenchStamped topic: fx,fy,fz")
     g.add_argument("--emg", metavar="TOPIC", help="raw sEMG, a numeric array message per sample")
     g.add_argument(
@@ -608,7 +626,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="place messages at header.stamp (default) or at the bag's receive time",
     )
     g = p.add_argument_group("XDF (Lab Streaming Layer)")
-    g.add_argument("--joint-stream", metavar="NAME", help="joint-angle stream (required)")
+    g.add_argument("--joint-stream", metavar="NAME", help="joint-angle stream (required for XDF)")
     g.add_argument("--emg-stream", metavar="NAME", help="raw sEMG stream")
     g.add_argument("--force-stream", metavar="NAME", help="force stream (fx, fy, fz)")
     g.add_argument("--marker-stream", metavar="NAME", help="markers that cut demonstrations")
@@ -642,34 +660,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="longest interval inside a demo, in median sample intervals (default 2.5)",
     )
     p.set_defaults(func=_cmd_import)
-
-    p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
-    p.add_argument("model", metavar="model.npz")
-    p.add_argument("--start", metavar="q1,...,qn", help="start joint angles [rad]")
-    p.add_argument("--start-from", metavar="DEMO.csv", help="start at the first pose of a demo")
-    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: longest demo)")
-    p.add_argument(
-        "--simulate",
-        choices=("button", "box"),
-        help="run it on the simulated Panda in that scene instead of kinematically",
-    )
-    p.add_argument(
-        "--video", metavar="out.gif", help="with --simulate: render the rollout (GIF or MP4)"
-    )
-    p.add_argument("--out", required=True, metavar="traj.csv", help="output trajectory CSV")
-    p.set_defaults(func=_cmd_reproduce)
-
-    p = _common(sub, "compare", help="tables of success, SCC and RMSE across results.json files")
-    p.add_argument("results", nargs="+", metavar="results.json")
-    p.set_defaults(func=_cmd_compare)
-
-    p = _common(sub, "plot", help="learned stiffness vs angle and vs time with the demos")
-    p.add_argument("model", metavar="model.npz")
-    p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder for PNG figures")
-    p.add_argument("--joints", metavar="j1,j2", help="1-based joints to plot (default all)")
-    _add_emg_options(p)
-    p.set_defaults(func=_cmd_plot)
     return ap
 
 

@@ -11,6 +11,7 @@ stream and the time. ``rosbags`` and ``pyxdf`` are the optional ``import`` extra
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from os import PathLike
 from pathlib import Path
@@ -28,11 +29,31 @@ __all__ = [
     "RecordingError",
     "bag_format",
     "demo_file_names",
+    "parse_segment",
     "parse_segment_times",
     "read_bag",
     "read_xdf",
+    "source_kind",
     "write_demos",
 ]
+
+
+_NUMBER = r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*"
+_WINDOWS = re.compile(f"{_NUMBER}:{_NUMBER}(?:,{_NUMBER}:{_NUMBER})*")
+
+
+def source_kind(path: str | PathLike) -> str | None:
+    """``"xdf"`` (``.xdf``, ``.xdfz``, ``.xdf.gz``), ``"bag"`` (:func:`bag_format`) or None."""
+    name = str(path).lower()
+    if name.endswith((".xdf", ".xdfz", ".xdf.gz")):
+        return "xdf"
+    return "bag" if bag_format(path) is not None else None
+
+
+def parse_segment(text: str) -> str | list[tuple[float, float]]:
+    """The value of ``--segment``: ``START:STOP,...`` windows (seconds from the start of the
+    recording) as a list of pairs, anything else as a marker topic."""
+    return parse_segment_times(text) if _WINDOWS.fullmatch(text) else text
 
 
 def demo_file_names(source: str | PathLike, n: int, segmented: bool) -> list[str]:

@@ -135,3 +135,11 @@ def test_a_gap_in_the_force_inside_a_demo_is_an_error_outside_it_is_not():
         assemble("f.bag", j, force=f)
     demos = assemble("f.bag", j, force=f, times=[(0.0, 0.9), (1.2, 2.9)])
     assert len(demos) == 2 and demos[1].force.shape == (demos[1].n_samples, 3)
+
+
+def test_the_command_line_default_gap_is_the_library_s():
+    from hsmmgmr.cli import build_parser
+    from hsmmgmr.io import DEFAULT_MAX_GAP
+
+    args = build_parser().parse_args(["import", "x.bag", "--out", "o"])
+    assert args.max_gap == DEFAULT_MAX_GAP and args.stamps == "header" and args.emg_offset == 0
