@@ -121,8 +121,8 @@ def check_order(file, s: Stream) -> None:
             s.label,
             float(s.t[i]),
             f"{what}; sample {i + 1} of {s.t.size}. The importer neither sorts nor drops "
-            "samples: "
-            "fix the recorder's stamps or cut this part out with --segment",
+            "samples: fix the recorder's stamps, cut this part out with --segment, or (a ROS "
+            "bag) place the messages at their receive times with --stamps log",
         )
 
 
@@ -146,7 +146,7 @@ def _check_gaps(file, s: Stream, lo: int, hi: int, max_gap: float) -> None:
         )
 
 
-def windows(file, joints: Stream, events: Events | None, times) -> list[tuple[float, float, bool]]:
+def windows(file, events: Events | None, times) -> list[tuple[float, float, bool]]:
     """Demonstration windows ``(start, stop, stop_included)`` in recording seconds."""
     if times is not None:
         return [(a, b, True) for a, b in times]
@@ -255,7 +255,7 @@ def assemble(
         check_order(file, s)
     if joints.t.size < 2:
         raise RecordingError(file, joints.label, None, "fewer than two joint samples")
-    wins = windows(file, joints, events, times)
+    wins = windows(file, events, times)
     demos = []
     for w, (a, b, incl) in enumerate(wins):
         inside = (joints.t >= a) & ((joints.t <= b) if incl else (joints.t < b))
