@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.common import wilson_interval
+from hsmmgmr._atomic import atomic_write
 
 #: The paper's values (main paper, section III; tables I and II).
 PAPER = {
@@ -280,16 +281,17 @@ def write_results(out_dir: str | Path, results: Mapping) -> dict[str, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     clean = round_floats(_clean(results))
     paths = {"json": out_dir / "results.json"}
-    with open(paths["json"], "w") as fh:
+    # each file replaced atomically: an interrupted write keeps the previous results
+    with atomic_write(paths["json"], "w") as fh:
         json.dump(clean, fh, indent=1, allow_nan=False)
     paths["summary_csv"] = out_dir / "table_conditions.csv"
     rows = summary_rows(clean)
-    with open(paths["summary_csv"], "w", newline="") as fh:
+    with atomic_write(paths["summary_csv"], "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS)
         w.writeheader()
         w.writerows(rows)
     paths["trials_csv"] = out_dir / "table_trials.csv"
-    with open(paths["trials_csv"], "w", newline="") as fh:
+    with atomic_write(paths["trials_csv"], "w", newline="") as fh:
         keys = ["condition", "seed", "trial", "success", *TRIAL_KEYS]
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hsmmgmr._atomic import atomic_write
 from hsmmgmr.emg.calibration import Calibration
 from hsmmgmr.models import HSMM, HSMMParams
 
@@ -63,7 +64,11 @@ def _model_bytes(model: HSMM) -> np.ndarray:
 
 
 def write_skill(skill: Any, path: str | Path) -> Path:
-    """Write a fitted skill to ``path`` (folders created); returns the path."""
+    """Write a fitted skill to ``path`` (folders created); returns the path.
+
+    The file is replaced atomically (:func:`hsmmgmr._atomic.atomic_write`): if writing fails
+    part-way, a :class:`hsmmgmr._atomic.WriteError` is raised and the previous file is intact.
+    """
     path = Path(path)
     settings = {k: getattr(skill, k) for k in _SETTINGS}
     data: dict[str, np.ndarray] = {
@@ -84,8 +89,8 @@ def write_skill(skill: Any, path: str | Path) -> Path:
             data[f"var_floor_{key}"] = np.asarray(fl)
     if skill.calibration_ is not None:
         data["calibration_json"] = np.asarray(json.dumps(skill.calibration_.to_dict()))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as fh:
+    # atomic: a save that fails part-way (disk full) leaves the previous model loadable
+    with atomic_write(path, "wb", make_parents=True) as fh:
         np.savez(fh, **data)
     return path
 

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hsmmgmr._atomic import atomic_write
 from hsmmgmr.exceptions import DataWarning
 
 __all__ = [
@@ -1255,7 +1256,9 @@ def _write_rows(
             else:
                 cells.extend([""] * ne)
         lines.append(",".join(cells))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    # atomic: a write that fails part-way leaves the previous file as it was
+    with atomic_write(path, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
 
 
 def write_demo(path: str | PathLike, demo: Demonstration) -> None:
@@ -1268,7 +1271,8 @@ def write_demo(path: str | PathLike, demo: Demonstration) -> None:
     Parameters
     ----------
     path : str or path-like
-        Output file (overwritten; its folder must exist).
+        Output file (replaced atomically: if writing fails, the previous file is intact and
+        :class:`hsmmgmr._atomic.WriteError` is raised; its folder must exist).
     demo : Demonstration
     """
     if not isinstance(demo, Demonstration):
@@ -1304,7 +1308,7 @@ def write_emg_recording(path: str | PathLike, recording: EMGRecording) -> None:
     Parameters
     ----------
     path : str or path-like
-        Output file (overwritten).
+        Output file (replaced atomically, as :func:`write_demo`).
     recording : EMGRecording
     """
     if not isinstance(recording, EMGRecording):

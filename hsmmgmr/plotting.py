@@ -11,10 +11,20 @@ import numpy as np
 matplotlib.use("Agg")  # files only; no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
+from hsmmgmr._atomic import atomic_write  # noqa: E402
 from hsmmgmr.policies import reproduce_kinematic  # noqa: E402
 from hsmmgmr.preprocess import resample_uniform  # noqa: E402
 
 __all__ = ["plot_skill"]
+
+
+def _save(fig, path: Path) -> None:
+    """Write a figure atomically (a failed save keeps the previous figure) and close it."""
+    try:
+        with atomic_write(path, "wb") as fh:
+            fig.savefig(fh, format=path.suffix.lstrip(".") or "png", dpi=90)
+    finally:
+        plt.close(fig)
 
 
 def plot_skill(
@@ -79,8 +89,7 @@ def plot_skill(
         ax.set_ylabel("q [rad]")
     fig.tight_layout()
     paths.append(out / "joint_angles.png")
-    fig.savefig(paths[-1], dpi=90)
-    plt.close(fig)
+    _save(fig, paths[-1])
 
     for kind in ("angle", "time"):
         fig, axes = grid(
@@ -102,6 +111,5 @@ def plot_skill(
             ax.set_ylabel("k [Nm/rad]")
         fig.tight_layout()
         paths.append(out / f"stiffness_vs_{kind}.png")
-        fig.savefig(paths[-1], dpi=90)
-        plt.close(fig)
+        _save(fig, paths[-1])
     return paths

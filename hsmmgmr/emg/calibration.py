@@ -284,8 +284,11 @@ class Calibration:
         )
 
     def save(self, path: str | Path) -> None:
-        """Write as JSON (floats written with full precision by ``json``)."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2))
+        """Write as JSON (floats written with full precision by ``json``), atomically."""
+        from hsmmgmr._atomic import atomic_write
+
+        with atomic_write(path, "w") as fh:
+            fh.write(json.dumps(self.to_dict(), indent=2))
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:

@@ -8,11 +8,13 @@ version 1: a file written before a setting existed loads with its default (``bac
 
 from __future__ import annotations
 
+import os
 from os import PathLike
 from typing import Any
 
 import numpy as np
 
+from hsmmgmr._atomic import atomic_write
 from hsmmgmr.models.params import HSMMParams
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "read", "write"]
@@ -24,9 +26,22 @@ FORMAT_VERSION = 1
 def write(
     path: str | PathLike, params: HSMMParams, max_duration: int, settings: dict[str, Any]
 ) -> None:
-    """Write one file; ``settings`` maps setting names to values (None values are left out)."""
+    """Write one file; ``settings`` maps setting names to values (None values are left out).
+
+    A path is replaced atomically (the name ``np.savez`` would write: ``.npz`` appended when
+    missing); a file object is written as it is."""
+    if hasattr(path, "write"):
+        _savez(path, params, max_duration, settings)
+        return
+    target = os.fspath(path)
+    target = target if target.endswith(".npz") else target + ".npz"
+    with atomic_write(target, "wb") as fh:
+        _savez(fh, params, max_duration, settings)
+
+
+def _savez(fh, params: HSMMParams, max_duration: int, settings: dict[str, Any]) -> None:
     np.savez(
-        path,
+        fh,
         format=np.array(FORMAT),
         format_version=np.array(FORMAT_VERSION),
         max_duration=np.array(max_duration),

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hsmmgmr._atomic import atomic_write
+
 __all__ = ["ARRAY_FIELDS", "RolloutLog"]
 
 #: The per-sample arrays of a :class:`RolloutLog`, in file order.
@@ -126,7 +128,10 @@ class RolloutLog:
         extra = json.dumps(
             {"events": _jsonable(self.events), "success": self.success, "meta": self.meta}
         )
-        np.savez(path, **arrays, info=np.array(extra))
+        # the name np.savez(path) would write (it appends .npz), replaced atomically
+        target = path if str(path).endswith(".npz") else Path(f"{path}.npz")
+        with atomic_write(target, "wb") as fh:
+            np.savez(fh, **arrays, info=np.array(extra))
         return path
 
     @classmethod
@@ -157,7 +162,7 @@ class RolloutLog:
                 cols.append(arr)
         data = np.hstack(cols) if len(self.time) else np.zeros((0, len(header)))
         comment = "# " + json.dumps({"events": _jsonable(self.events), "success": self.success})
-        with path.open("w") as f:
+        with atomic_write(path, "w") as f:
             f.write(comment + "\n")
             f.write(",".join(header) + "\n")
             np.savetxt(f, data, delimiter=",", fmt="%.9g")
