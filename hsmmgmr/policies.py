@@ -315,14 +315,46 @@ class ImpedancePolicy:
         self.ended_at_ = None
         self.trace_ = {"t": [], "q": [], "q_cmd": [], "dq_cmd": [], "k": []}
 
+    #: Most filter steps one call may catch up (:meth:`__call__`): 1000 steps are 10 s at the
+    #: 100 Hz of the demonstrations, far more than a control loop lags, and take tens of ms.
+    MAX_CATCH_UP_STEPS = 1000
+
     def __call__(self, q, dq, t: float):
+        """One control tick: ``(q_cmd, dq_cmd, k)`` for the measured ``q``, ``dq`` at ``t``.
+
+        The filters step once per ``skill.dt_`` of elapsed time. A call that comes late steps
+        them for every ``dt_`` it missed, with the latest measurement, but at most
+        :attr:`MAX_CATCH_UP_STEPS` times: a larger jump of ``t`` is refused with a ValueError
+        (checked in O(1), before any step) rather than caught up, because the cost of catching
+        up grows with the jump (``t = 1e6`` s, 1e8 steps, would run for half an hour) and a belief
+        advanced over seconds of a pose that was not measured is no estimate of the phase
+        anyway. After the motion has ended (``horizon``, ``stop_at_end``) nothing is filtered
+        any more and any jump is accepted at once. Why not step the filter by the elapsed time
+        in one go: the HSMM's duration model counts steps, and no closed form of many steps
+        with one repeated measurement exists.
+
+        Raises
+        ------
+        ValueError
+            ``q`` is not a finite (J,) vector; ``t`` is not finite (NaN would freeze the filter
+            and poison the reference, inf never returns); ``t`` is earlier than the previous
+            call's; ``t`` jumped by more than :attr:`MAX_CATCH_UP_STEPS` steps. Call
+            :meth:`reset` to start a new reproduction.
+        """
         q = np.asarray(q, dtype=np.float64)
         t = float(t)
         J = self.skill.n_joints_
         if q.shape != (J,) or not _all_finite(q):
             raise ValueError(f"q must be a finite ({J},) vector, got {q!r}")
+        if not math.isfinite(t):
+            raise ValueError(
+                f"t must be a finite time in s since the start of the reproduction, got {t!r}; "
+                "pass the controller's clock (call reset() to start again)"
+            )
         dt = self.skill.dt_
+        tol = 1e-9 * max(1.0, dt)  # of the step loop below, for float tick times
         if self._t_last is None:
+            due = 1
             self._q_cmd = q.copy()
             if self._q_box is not None:
                 # The start pose is where the robot is: widen the bounds to include it.
@@ -331,7 +363,21 @@ class ImpedancePolicy:
             self._next_step = t
         else:
             if t < self._t_last:
-                raise ValueError(f"time went backwards ({t} < {self._t_last}); call reset()")
+                raise ValueError(
+                    f"t went backwards ({t!r} s < {self._t_last!r} s of the previous call): t must "
+                    "be non-decreasing; call reset() to start a new reproduction"
+                )
+            # Filter steps due at this call, in O(1): as many as the loop below would run.
+            # Checked before any state changes, so that a refused call changes nothing.
+            due = math.floor((t + tol - self._next_step) / dt) + 1
+            ended = (self.horizon is not None and t > self.horizon) or self.ended_at_ is not None
+            if due > self.MAX_CATCH_UP_STEPS and not (ended and self._k is not None):
+                raise ValueError(
+                    f"t jumped to {t!r} s, {due} filter steps of dt={dt:g} s after the last one; "
+                    f"the policy catches up at most {self.MAX_CATCH_UP_STEPS} steps "
+                    f"({self.MAX_CATCH_UP_STEPS * dt:g} s) per call: call it at least that "
+                    "often, or reset() to start a new reproduction"
+                )
             # Integrate the reference with the command that was active since the last call.
             self._q_cmd = self._q_cmd + self._dq_cmd * (t - self._t_last)
             if self._e_max is not None:
@@ -348,8 +394,13 @@ class ImpedancePolicy:
                     self.n_bounded_ += 1
         self._t_last = t
         done = (self.horizon is not None and t > self.horizon) or self.ended_at_ is not None
+        if due > self.MAX_CATCH_UP_STEPS:
+            # Only after the motion has ended (checked above): nothing is filtered any more, so
+            # hold and move the step grid past t at once instead of one dt at a time.
+            self._next_step += due * dt
+            self._dq_cmd = np.zeros(J)
         # Step the filters once per dt of elapsed time (tolerance for float tick times).
-        while t >= self._next_step - 1e-9 * max(1.0, dt):
+        while t >= self._next_step - tol:
             self._next_step += dt
             if done and self._k is not None:
                 self._dq_cmd = np.zeros(J)

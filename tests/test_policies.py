@@ -261,3 +261,55 @@ def test_lead_range_is_signed_and_bounds_the_reference():
         q_cmd, _, _ = pol(qs[0][i] + 0.5, np.zeros(3), i * sk.dt_)
         if i:
             assert np.all(q_cmd - (qs[0][i] + 0.5) >= -0.05 - 1e-12)
+
+
+# ---------------------------------------------------------------- issue 25: t cannot freeze it
+def test_nan_or_inf_time_is_refused_and_does_not_poison_the_policy(skill_and_demos):
+    """Issue 25, case 7 (NaN) and 8 (inf): a non-finite t is a named ValueError, and the
+    policy keeps working afterwards (before, NaN returned NaN commands on every later tick and
+    inf never returned)."""
+    sk, _, qs, _ = skill_and_demos
+    pol = make_policy("3", sk)
+    pol(qs[0][0], np.zeros(3), 0.0)
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match=r"t must be a finite time.*reset\(\)"):
+            pol(qs[0][1], np.zeros(3), bad)
+    out = pol(qs[0][1], np.zeros(3), sk.dt_)
+    assert all(np.all(np.isfinite(o)) for o in out)
+    fresh = make_policy("3", sk)
+    with pytest.raises(ValueError, match="t must be a finite time"):
+        fresh(qs[0][0], np.zeros(3), np.inf)  # on the first call too
+
+
+def test_time_going_backwards_names_t_and_the_fix(skill_and_demos):
+    sk, _, qs, _ = skill_and_demos
+    pol = make_policy("3", sk)
+    pol(qs[0][0], np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match=r"t went backwards.*non-decreasing.*reset\(\)"):
+        pol(qs[0][0], np.zeros(3), 0.5)
+
+
+def test_a_huge_time_jump_is_refused_at_once(skill_and_demos):
+    """Issue 25, case 8: a jump from 0 to 1e6 s ran the catch-up loop one dt at a time (more
+    than 30 s); now it is refused in O(1) with the bound in the message, and a jump within the
+    bound is still caught up step by step."""
+    import time
+
+    sk, _, qs, _ = skill_and_demos
+    pol = make_policy("3", sk)
+    pol(qs[0][0], np.zeros(3), 0.0)
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=r"t jumped to 1000000\.0 s.*at most 1000 steps"):
+        pol(qs[0][1], np.zeros(3), 1e6)
+    assert time.perf_counter() - t0 < 1.0
+    n = len(pol.trace_["t"])
+    pol(qs[0][1], np.zeros(3), 0.5)  # 50 steps late: caught up
+    assert len(pol.trace_["t"]) == n + 50
+    # after the motion has ended nothing is filtered: any jump is held at once
+    held = make_policy("3", sk, horizon=0.1)
+    held(qs[0][0], np.zeros(3), 0.0)
+    held(qs[0][1], np.zeros(3), 0.2)
+    t0 = time.perf_counter()
+    q_cmd, dq_cmd, k = held(qs[0][1], np.zeros(3), 1e9)
+    assert time.perf_counter() - t0 < 1.0
+    assert np.all(dq_cmd == 0) and np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(k))
