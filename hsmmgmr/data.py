@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import difflib
 import math
+import os
 import re
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -50,6 +51,9 @@ __all__ = [
     "EMGRecording",
     "read_demo",
     "read_demos",
+    "read_demos_for_fit",
+    "fit_problems",
+    "check_stiffness",
     "write_demo",
     "read_emg_recording",
     "write_emg_recording",
@@ -557,6 +561,7 @@ def _layout(parsed: _Parsed) -> _Layout:
             "required column 'time' (seconds) is missing from the header"
             + _time_hint(header, parsed.delimiter),
         )
+    _refuse_zero_based(f, hr, header)
     groups: dict[str, dict[int, int]] = {"q": {}, "dq": {}, "k": {}}
     force: dict[str, int] = {}
     emg: list[tuple[str, str, int]] = []
@@ -649,6 +654,27 @@ def _layout(parsed: _Parsed) -> _Layout:
     )
 
 
+_NUMBERED = re.compile(r"^(q|dq|k)(0|[1-9][0-9]*)$")
+
+
+def _refuse_zero_based(f: str, hr: int, header: Sequence[str]) -> None:
+    """Refuse ``q0`` (``dq0``, ``k0``): joints numbered from 0 would otherwise build a skill
+    with one joint too few and keep ``q0`` as an extra signal, without a word."""
+    for g in ("q", "dq", "k"):
+        nums = sorted(
+            int(m.group(2)) for m in map(_NUMBERED.match, header) if m and m.group(1) == g
+        )
+        if nums and nums[0] == 0:
+            n = nums[-1] + 1
+            raise CSVFormatError(
+                f,
+                hr,
+                f"{g}0",
+                f"joint columns are numbered from 1: did you mean {g}1..{g}{n}? Rename "
+                f"{g}0..{g}{n - 1} to {g}1..{g}{n} (and the dq/k columns alike)",
+            )
+
+
 _LOOKALIKE = re.compile(r"^(q|dq|k)[_\-. ]?0*([1-9][0-9]*)$")
 
 
@@ -715,6 +741,7 @@ def _read_streams(path):
     ncol = len(header)
     jcols, ecols = lay.joint_cols, lay.emg
     jt, jv, et, ev = [], [], [], []
+    jrows, erows = [], []  # line numbers of the joint / EMG samples, for the messages
     prev_t, prev_row = -math.inf, None
     for lineno, cells in parsed.rows:
         if len(cells) != ncol:
@@ -746,13 +773,17 @@ def _read_streams(path):
             )
         prev_t, prev_row = t, lineno
         filled = False
-        for cols, times, values, what in ((jcols, jt, jv, "joint"), (ecols, et, ev, "EMG")):
+        for cols, times, values, lines, what in (
+            (jcols, jt, jv, jrows, "joint"),
+            (ecols, et, ev, erows, "EMG"),
+        ):
             if not cols:
                 continue
             present = [bool(cells[i]) for i in cols]
             if all(present):
                 values.append([_cell(f, lineno, header[i], cells[i]) for i in cols])
                 times.append(t)
+                lines.append(lineno)
                 filled = True
             elif any(present):
                 i = cols[present.index(False)]
@@ -768,7 +799,12 @@ def _read_streams(path):
             raise CSVFormatError(
                 f, lineno, col, "row has a time but no samples; fill its cells or delete the row"
             )
-    return parsed, lay, (np.array(jt), np.array(jv)), (np.array(et), np.array(ev))
+    return (
+        parsed,
+        lay,
+        (np.array(jt), np.array(jv), np.array(jrows, dtype=int)),
+        (np.array(et), np.array(ev), np.array(erows, dtype=int)),
+    )
 
 
 def read_demo(path: str | PathLike) -> Demonstration:
@@ -793,7 +829,12 @@ def read_demo(path: str | PathLike) -> Demonstration:
     FileNotFoundError
         No such file.
     """
-    parsed, lay, (jt, jv), (et, ev) = _read_streams(path)
+    return _read_demo(path)[0]
+
+
+def _read_demo(path) -> tuple[Demonstration, np.ndarray, np.ndarray]:
+    """:func:`read_demo` and the line numbers of its joint and EMG samples (for messages)."""
+    parsed, lay, (jt, jv, jrows), (et, ev, erows) = _read_streams(path)
     f = parsed.path
     if not lay.q:
         raise CSVFormatError(
@@ -820,11 +861,13 @@ def read_demo(path: str | PathLike) -> Demonstration:
         arrays[name] = jv[:, o : o + len(cols)] if cols else None
         o += len(cols)
     extra = {name: jv[:, o + j] for j, (name, _) in enumerate(lay.extra)}
+    if arrays["k"] is not None:
+        check_stiffness(arrays["k"], f, jrows)
     _warn_time_unit(f, "time", jt)
     if lay.emg:
         _warn_time_unit(f, "time", et, "EMG ")
     _warn_angle_unit(f, arrays["q"])
-    return Demonstration(
+    demo = Demonstration(
         time=jt,
         q=arrays["q"],
         dq=arrays["dq"],
@@ -838,6 +881,7 @@ def read_demo(path: str | PathLike) -> Demonstration:
         path=f,
         metadata=parsed.metadata,
     )
+    return demo, jrows, erows
 
 
 def read_demos(paths: Iterable[str | PathLike]) -> list[Demonstration]:
@@ -865,6 +909,72 @@ def read_demos(paths: Iterable[str | PathLike]) -> list[Demonstration]:
     demos = [read_demo(p) for p in paths]
     if not demos:
         raise ValueError("read_demos needs at least one path")
+    _check_consistent(demos)
+    return demos
+
+
+def read_demos_for_fit(
+    paths: Iterable[str | PathLike], allow_gaps: bool = False
+) -> list[Demonstration]:
+    """:func:`read_demos`, and refuse what :func:`fit_problems` finds (what ``hsmmgmr fit``
+    reads its demonstrations with).
+
+    Parameters
+    ----------
+    paths : demonstration files (at least one, each once).
+    allow_gaps : accept time gaps longer than :data:`GAP_FACTOR` median steps.
+
+    Returns
+    -------
+    list of Demonstration, in the order given.
+
+    Raises
+    ------
+    CSVFormatError
+        As :func:`read_demos`, or the first problem of :func:`fit_problems`. A
+        :class:`DataWarning` of reading that became the refusal (time in ms) is not repeated
+        as a warning; the other warnings are emitted.
+    """
+    if isinstance(paths, (str, bytes, PathLike)):
+        raise ValueError("read_demos_for_fit expects a list of paths")
+    paths = list(paths)
+    _refuse_repeats(paths)
+    if not paths:
+        raise ValueError("read_demos_for_fit needs at least one path")
+    demos = []
+    for p in paths:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DataWarning)
+            demo, rows, emg_rows = _read_demo(p)
+        problems = fit_problems(demo, rows, emg_rows, allow_gaps=allow_gaps)
+        said = {str(e) for e in problems}
+        for w in caught:
+            if str(w.message) not in said:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if problems:
+            raise problems[0]
+        demos.append(demo)
+    _check_consistent(demos)
+    return demos
+
+
+def _refuse_repeats(paths: Sequence[str | PathLike]) -> None:
+    """Refuse a file given more than once: it would count as several demonstrations."""
+    keys = [os.path.realpath(p) for p in paths]
+    for key in keys:
+        if keys.count(key) > 1:
+            given = (str(p) for p, k in zip(paths, keys, strict=True) if k == key)
+            names = list(dict.fromkeys(given))
+            n = keys.count(key)
+            also = f" (as {' and '.join(names)})" if len(names) > 1 else ""
+            raise ValueError(
+                f"{names[0]}: the same demonstration file is given {n} times{also}; it would "
+                f"count as {n} demonstrations: give each file once (a folder already includes "
+                "every *.csv in it)"
+            )
+
+
+def _check_consistent(demos: Sequence[Demonstration]) -> None:
     ref = demos[0]
 
     def signature(d: Demonstration):
@@ -888,7 +998,6 @@ def read_demos(paths: Iterable[str | PathLike]) -> list[Demonstration]:
                     f"columns differ from {ref.path}: {key} is {s[key]!r} here but "
                     f"{sref[key]!r} there; all demonstrations of one task need the same columns",
                 )
-    return demos
 
 
 def read_emg_recording(path: str | PathLike) -> EMGRecording:
@@ -909,7 +1018,7 @@ def read_emg_recording(path: str | PathLike) -> EMGRecording:
     CSVFormatError
         Malformed file, or no EMG columns / samples.
     """
-    parsed, lay, _, (et, ev) = _read_streams(path)
+    parsed, lay, _, (et, ev, _) = _read_streams(path)
     if not lay.emg:
         raise CSVFormatError(
             parsed.path,
@@ -936,19 +1045,45 @@ MAX_PLAUSIBLE_DT_S = 0.1
 MAX_PLAUSIBLE_ANGLE_RAD = 2.0 * math.pi
 
 
-def _warn_time_unit(file: str, column: str, t: np.ndarray, stream: str = "") -> None:
+#: A step between two samples of a stream larger than this multiple of the stream's median
+#: step is a dropout: ``hsmmgmr fit`` refuses the recording unless ``--allow-gaps``.
+GAP_FACTOR = 10.0
+#: A single sample whose steps to both neighbours go in opposite directions and are both larger
+#: than this multiple of the largest step anywhere else in the recording is a spike.
+SPIKE_FACTOR = 5.0
+#: A recording whose joints all stay within this range [rad] (peak to peak) never moves.
+MIN_MOTION_RAD = 1e-6
+#: Largest magnitude of a value fit accepts. Beyond it a value is no measurement in the
+#: schema's units (rad, rad/s, Nm/rad, N, s; even a UNIX time in s is 1.7e9) but an export
+#: error, and the squares and products of the models' statistics overflow float64. The reader
+#: itself keeps every finite float64 (exact round trip).
+MAX_ABS_VALUE = 1e15
+
+
+def _time_unit_problem(
+    file: str, column: str, t: np.ndarray, stream: str = ""
+) -> CSVFormatError | None:
+    """The time-unit mistake (ms given as s) of a stream, or None. A warning when reading, an
+    error for fit: at that rate the models would be trained on a handful of samples per
+    second of motion, over minutes."""
     if t.size < 2:
-        return
+        return None
     dt = float(np.median(np.diff(t)))
     if dt > MAX_PLAUSIBLE_DT_S:
-        warnings.warn(
-            DataWarning(
-                f"{file}, column {column!r}: the {stream}samples are {dt:g} apart (median), "
-                f"i.e. {1.0 / dt:.3g} Hz; time in ms? 'time' must be in seconds (divide by "
-                "1000 if it is in milliseconds)"
-            ),
-            stacklevel=3,
+        return CSVFormatError(
+            file,
+            None,
+            column,
+            f"the {stream}samples are {dt:g} apart (median), i.e. {1.0 / dt:.3g} Hz; time in "
+            "ms? 'time' must be in seconds (divide by 1000 if it is in milliseconds)",
         )
+    return None
+
+
+def _warn_time_unit(file: str, column: str, t: np.ndarray, stream: str = "") -> None:
+    err = _time_unit_problem(file, column, t, stream)
+    if err is not None:
+        warnings.warn(DataWarning(str(err)), stacklevel=3)
 
 
 def _warn_angle_unit(file: str, q: np.ndarray) -> None:
@@ -964,6 +1099,206 @@ def _warn_angle_unit(file: str, q: np.ndarray) -> None:
             ),
             stacklevel=3,
         )
+
+
+def _row(rows: np.ndarray | None, i: int) -> int | None:
+    return None if rows is None or i >= len(rows) else int(rows[i])
+
+
+def _where(rows: np.ndarray | None, i: int, t: np.ndarray) -> str:
+    r = _row(rows, i)
+    return f"row {r}" if r is not None else f"sample {i}, t={t[i]:.6g} s"
+
+
+def check_stiffness(k: np.ndarray, source: str, rows: np.ndarray | None = None) -> None:
+    """Refuse a stiffness that is not > 0, naming the source, the row and the column.
+
+    Parameters
+    ----------
+    k : (T, n) joint stiffness [Nm/rad].
+    source : the file (or ``"demo 3"``) it belongs to, named in the message.
+    rows : (T,) line numbers of the samples in the file, if it was read from one.
+
+    Raises
+    ------
+    CSVFormatError
+        A cell is zero or negative: one demonstration with a negative stiffness drags the
+        learned profile down (the policies then command a stiffness nobody demonstrated), and
+        a negative stiffness pushes the arm away from its reference.
+    """
+    k = np.asarray(k, dtype=np.float64)
+    bad = ~(k > 0)
+    if not np.any(bad):
+        return
+    i, j = (int(v) for v in np.argwhere(bad)[0])
+    n_bad = int(np.count_nonzero(bad))
+    where = "" if _row(rows, i) is not None else f" at sample {i}"
+    raise CSVFormatError(
+        source,
+        _row(rows, i),
+        f"k{j + 1}",
+        f"stiffness {k[i, j]!r} Nm/rad{where} is not > 0 ({n_bad} such value"
+        f"{'s' if n_bad > 1 else ''} in k1..k{k.shape[1]}); joint stiffness must be positive: "
+        "fix the k columns (a sign or unit error?), or drop them and derive the stiffness from "
+        "the EMG (--stiffness-from-emg)",
+    )
+
+
+def fit_problems(
+    demo: Demonstration,
+    rows: np.ndarray | None = None,
+    emg_rows: np.ndarray | None = None,
+    allow_gaps: bool = False,
+) -> list[CSVFormatError]:
+    """Why ``hsmmgmr fit`` refuses a demonstration that reads without error.
+
+    The one place of these rules: ``hsmmgmr fit`` raises the first, ``hsmmgmr check`` (and
+    :func:`describe_demo`) report them all with the same messages.
+
+    Parameters
+    ----------
+    demo : a demonstration (``demo.path`` is named in the messages).
+    rows, emg_rows : line numbers of its joint / EMG samples in the file, if read from one
+        (the messages then name rows; else sample indices and times).
+    allow_gaps : accept time gaps (``--allow-gaps``).
+
+    Returns
+    -------
+    list of CSVFormatError, in this order, each naming the file, row and column and the fix:
+
+    * a value beyond :data:`MAX_ABS_VALUE` (``1e300``; reported alone);
+    * fewer than 2 joint samples (nothing moves in time);
+    * a stream sampled slower than 10 Hz (median; time in ms taken for s: a warning of
+      :func:`read_demo`, a refusal here); the gap test is skipped for that stream;
+    * unless ``allow_gaps``: a step between two samples of a stream larger than
+      :data:`GAP_FACTOR` times its median step (a dropout: the models would be trained on a
+      straight line across it, and the reproduction would last as long);
+    * no joint moves by more than :data:`MIN_MOTION_RAD` (a recording at rest);
+    * a one-sample spike in a joint column (:data:`SPIKE_FACTOR`): the speed it implies would
+      make the rest trimming of :class:`hsmmgmr.skill.Skill` take all the real motion for rest.
+    """
+    f = demo.path or "demonstration"
+    T = demo.n_samples
+    huge = _huge_problem(f, demo, rows, emg_rows)
+    if huge is not None:
+        return [huge]  # every other test would measure the bad value
+    if T < 2:
+        return [
+            CSVFormatError(
+                f,
+                _row(rows, 0),
+                "time",
+                "the file has only 1 joint sample (one row with q1..qn filled); a demonstration "
+                "is a motion over time: record at least as many samples as the model has states, "
+                "in practice a few hundred",
+            )
+        ]
+    out = []
+    for t, r, stream in ((demo.time, rows, ""), (demo.emg_time, emg_rows, "EMG ")):
+        if t is None:
+            continue
+        err = _time_unit_problem(f, "time", t, stream)
+        if err is not None:
+            out.append(err)
+        elif not allow_gaps:
+            err = _gap_problem(f, t, r, stream)
+            if err is not None:
+                out.append(err)
+    q = demo.q
+    if float(np.max(np.ptp(q, axis=0))) <= MIN_MOTION_RAD:
+        out.append(
+            CSVFormatError(
+                f,
+                None,
+                "q1",
+                f"no joint moves: q1..q{demo.n_joints} stay within {MIN_MOTION_RAD:g} rad over all "
+                f"{T} samples; a recording of the arm at rest teaches no motion (are the q "
+                "columns the measured angles? was the recorder connected?)",
+            )
+        )
+    else:
+        err = _spike_problem(f, demo.time, q, rows)
+        if err is not None:
+            out.append(err)
+    return out
+
+
+def _huge_problem(file: str, demo: Demonstration, rows, emg_rows) -> CSVFormatError | None:
+    n = demo.n_joints
+    groups = [("time", demo.time[:, None], ["time"], rows)]
+    for g in ("q", "dq", "k"):
+        if getattr(demo, g) is not None:
+            groups.append((g, getattr(demo, g), [f"{g}{j}" for j in range(1, n + 1)], rows))
+    if demo.force is not None:
+        groups.append(("force", demo.force, list(FORCE_COLUMNS), rows))
+    for name, v in demo.extra.items():
+        groups.append((name, v[:, None], [name], rows))
+    if demo.emg is not None:
+        prefix = EMG_KINDS[demo.emg_kind]
+        groups.append(("emg_time", demo.emg_time[:, None], ["time"], emg_rows))
+        groups.append(("emg", demo.emg, [prefix + c for c in demo.emg_columns], emg_rows))
+    for _, arr, names, r in groups:
+        bad = np.abs(arr) > MAX_ABS_VALUE
+        if np.any(bad):
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            where = "" if _row(r, i) is not None else f" at sample {i}"
+            return CSVFormatError(
+                file,
+                _row(r, i),
+                names[j],
+                f"value {arr[i, j]!r}{where} is beyond +-{MAX_ABS_VALUE:.0e}, the largest "
+                "magnitude fit accepts (the units are rad, rad/s, Nm/rad, N and s): fix the "
+                "cell or the export",
+            )
+    return None
+
+
+def _gap_problem(file: str, t: np.ndarray, rows, stream: str) -> CSVFormatError | None:
+    if t.size < 3:
+        return None
+    d = np.diff(t)
+    med = float(np.median(d))
+    big = np.flatnonzero(d > GAP_FACTOR * med)
+    if not big.size:
+        return None
+    i = int(big[np.argmax(d[big])])
+    more = f" ({big.size - 1} more such gaps)" if big.size > 1 else ""
+    return CSVFormatError(
+        file,
+        _row(rows, i + 1),
+        "time",
+        f"a gap of {d[i]:.4g} s in the {stream or 'joint '}samples, from t={t[i]:.6g} s "
+        f"({_where(rows, i, t)}) to t={t[i + 1]:.6g} s: {d[i] / med:.3g} times the median step "
+        f"{med:.3g} s, more than the {GAP_FACTOR:g} x fit accepts{more} (a dropout: the models "
+        "would learn a straight line across it and the reproduction would last as long); cut "
+        "the recording at the gap, or pass --allow-gaps (allow_gaps=True) to train on it anyway",
+    )
+
+
+def _spike_problem(file: str, t: np.ndarray, q: np.ndarray, rows) -> CSVFormatError | None:
+    if q.shape[0] < 3:
+        return None
+    d = np.diff(q, axis=0)
+    into, out_of = d[:-1], d[1:]  # steps into and out of samples 1..T-2
+    size = np.where(into * out_of < 0, np.minimum(np.abs(into), np.abs(out_of)), 0.0)
+    i, j = (int(v) for v in np.unravel_index(np.argmax(size), size.shape))
+    if size[i, j] == 0.0:
+        return None
+    rest = np.abs(d)
+    rest[i : i + 2] = 0.0  # the two steps of the candidate sample, in every joint
+    ref = float(rest.max())
+    if not size[i, j] > SPIKE_FACTOR * ref:
+        return None
+    s = i + 1  # the spiking sample
+    return CSVFormatError(
+        file,
+        _row(rows, s),
+        f"q{j + 1}",
+        f"a one-sample spike: q{j + 1} jumps by {into[i, j]:+.4g} rad from the previous sample "
+        f"and back by {out_of[i, j]:+.4g} rad at the next, more than {SPIKE_FACTOR:g} times the "
+        f"largest step anywhere else in the recording ({ref:.3g} rad); fix or delete "
+        f"{_where(rows, s, t)} (a recorder glitch?)",
+    )
 
 
 # ----------------------------------------------------------------------------- calibration
@@ -1003,7 +1338,7 @@ def read_calibration(
     """
     if kind not in CALIBRATION_KINDS:
         raise ValueError(f"kind must be one of {CALIBRATION_KINDS}, got {kind!r}")
-    parsed, lay, _, (et, ev) = _read_streams(path)
+    parsed, lay, _, (et, ev, _) = _read_streams(path)
     f, hr = parsed.path, parsed.header_row
     what = f"the {'MVC' if kind == 'mvc' else 'rest'} calibration recording"
     if lay.joint_cols:
@@ -1137,7 +1472,8 @@ def expand_demo_paths(paths: Sequence[str | PathLike]) -> list[Path]:
     ValueError
         ``paths`` is empty or a single string; a folder holds no ``*.csv`` ("no CSV files in
         DIR"); a path does not exist ("no such file: X", with a note when it is an unexpanded
-        shell pattern such as ``emptydir/*.csv``).
+        shell pattern such as ``emptydir/*.csv``); a file is given more than once (directly, by
+        a link, or in a folder also given).
     """
     if isinstance(paths, (str, bytes, PathLike)):
         raise ValueError("expand_demo_paths expects a list of paths, got a single path")
@@ -1161,15 +1497,17 @@ def expand_demo_paths(paths: Sequence[str | PathLike]) -> list[Path]:
             raise ValueError(f"no such file: {raw}")
     if not out:
         raise ValueError("no demonstration files given")
+    _refuse_repeats(out)
     return out
 
 
-def describe_demo(path: str | PathLike) -> dict:
+def describe_demo(path: str | PathLike, allow_gaps: bool = False) -> dict:
     """Validate one demonstration file and summarise what it holds (for ``hsmmgmr check``).
 
     Parameters
     ----------
     path : str or path-like
+    allow_gaps : as ``hsmmgmr fit --allow-gaps`` (time gaps are not refused).
 
     Returns
     -------
@@ -1178,8 +1516,10 @@ def describe_demo(path: str | PathLike) -> dict:
         rate, 1 / median interval; None with one sample), ``duration_s``, ``columns`` (header,
         in file order), ``delimiter``, ``has_dq``, ``has_k``, ``has_force``, ``extra`` (names),
         ``emg_channels`` (muscle names), ``emg_kind`` (None without EMG), ``emg_samples``,
-        ``emg_rate_hz``, ``metadata``, and ``warnings``: the :class:`DataWarning` messages of
-        reading it (recorded here, not re-emitted).
+        ``emg_rate_hz``, ``metadata``, ``refusals``: the messages with which ``hsmmgmr fit``
+        refuses the file (:func:`fit_problems`; a file that cannot be read at all raises
+        instead), and ``warnings``: the other :class:`DataWarning` messages of reading it
+        (recorded here, not re-emitted).
 
     Raises
     ------
@@ -1188,8 +1528,13 @@ def describe_demo(path: str | PathLike) -> dict:
     """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DataWarning)
-        demo = read_demo(path)
-    notes = [str(w.message) for w in caught if issubclass(w.category, DataWarning)]
+        demo, rows, emg_rows = _read_demo(path)
+    refusals = [str(e) for e in fit_problems(demo, rows, emg_rows, allow_gaps=allow_gaps)]
+    notes = [
+        str(w.message)
+        for w in caught
+        if issubclass(w.category, DataWarning) and str(w.message) not in refusals
+    ]
     for w in caught:
         if not issubclass(w.category, DataWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -1211,6 +1556,7 @@ def describe_demo(path: str | PathLike) -> dict:
         "emg_samples": 0 if demo.emg_time is None else int(demo.emg_time.size),
         "emg_rate_hz": None if demo.emg_time is None else _median_rate(demo.emg_time),
         "metadata": dict(demo.metadata),
+        "refusals": refusals,
         "warnings": notes,
     }
 

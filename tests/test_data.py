@@ -481,8 +481,11 @@ def test_describe_demo_against_an_independent_reading(tmp_path):
     assert info["has_dq"] and info["has_k"] and info["has_force"]
     assert info["extra"] == ["button_depth"] and info["delimiter"] == ","
     assert info["metadata"] == demo.metadata and info["warnings"] == []
+    assert info["refusals"] == []
     ms = describe_demo(FIXTURES / "warn_time_ms.csv")
-    assert len(ms["warnings"]) == 1 and "time in ms?" in ms["warnings"][0]
+    # time in ms is what fit refuses (issue 25): reported as a refusal, not twice
+    assert "time in ms?" in ms["refusals"][0]
+    assert ms["warnings"] == []
     assert describe_demo(FIXTURES / "good_tab.csv")["delimiter"] == "\t"
     with pytest.raises(CSVFormatError, match="did you mean 'time'"):
         describe_demo(FIXTURES / "bad_typo_tme.csv")
