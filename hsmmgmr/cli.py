@@ -36,6 +36,12 @@ __all__ = ["main", "build_parser"]
 
 PROG = "hsmmgmr"
 DEFAULT_N_ITER = 100  # = hsmmgmr.skill.DEFAULT_N_ITER (a test checks; not imported: fast --help)
+DEFAULT_PRESET = "button"  # --preset and --gamma default to None: so that giving them without
+DEFAULT_GAMMA = 15.0  # --stiffness-from-emg (where they do nothing) can be refused
+#: --duration may be at most this many times the longest demonstration: the skill describes
+#: nothing after its end (the policy holds the last pose), and a bad value (1e9 s) would
+#: otherwise allocate the whole reproduction before failing
+MAX_DURATION_FACTOR = 10.0
 # The sub-commands import the toolkit (JAX, MuJoCo, Pinocchio: seconds) inside their functions,
 # so that --help, --version and usage errors answer at once.
 
@@ -63,6 +69,25 @@ def _floats(text: str, name: str) -> np.ndarray:
 
 def _warn(msg: str) -> None:
     print(f"{PROG}: warning: {msg}", file=sys.stderr)
+
+
+def _message(exc: BaseException | str) -> str:
+    """One line for a user error: the message alone (an OSError without its ``[Errno n]``)."""
+    if isinstance(exc, str):
+        return exc
+    from hsmmgmr._atomic import WriteError
+
+    if isinstance(exc, OSError) and not isinstance(exc, WriteError) and exc.strerror:
+        msg = f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
+    else:
+        msg = str(exc).strip() or exc.__class__.__name__
+        if isinstance(exc, KeyError):
+            msg = f"missing {msg}"
+    return msg.replace("\n", " ")
+
+
+def _error(args, exc: BaseException | str) -> None:
+    print(f"{PROG} {args.command}: error: {_message(exc)}", file=sys.stderr)
 
 
 def _stderr_is_terminal() -> bool:
@@ -106,7 +131,27 @@ def _limits(args):
         raise _UsageError("give both --k-min and --k-max, or neither")
     if k_min is not None and k_min.size != k_max.size:
         raise _UsageError(f"--k-min has {k_min.size} values, --k-max {k_max.size}")
-    return stiffness_limits(args.preset, k_min, k_max)
+    for flag, v in (("--k-min", k_min), ("--k-max", k_max)):
+        if v is not None and np.any(v <= 0):
+            raise _UsageError(
+                f"{flag} must be > 0 Nm/rad for every joint, got {','.join(f'{x:g}' for x in v)}"
+            )
+    return stiffness_limits(args.preset or DEFAULT_PRESET, k_min, k_max)
+
+
+def _gamma(args) -> float:
+    return DEFAULT_GAMMA if args.gamma is None else float(args.gamma)
+
+
+def _inputs(args, paths) -> list:
+    """Every input file of a command: demonstrations, calibration recordings, URDF, model."""
+    return [
+        *paths,
+        getattr(args, "calibration_rest", None),
+        getattr(args, "calibration_mvc", None),
+        getattr(args, "urdf", None),
+        getattr(args, "model", None),
+    ]
 
 
 def _states(text: str) -> int | str:
@@ -136,17 +181,29 @@ def _demo_stiffness(demos, args, robot, force: bool = False):
         preset=_limits(args),
         calibration_rest=args.calibration_rest,
         calibration_mvc=args.calibration_mvc,
-        gamma=args.gamma,
+        gamma=_gamma(args),
         return_calibration=True,
         robot=robot,
     )
 
 
 def _cmd_fit(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths, read_demos_for_fit
     from hsmmgmr.skill import Skill
 
-    demos = _read_demos(args.demos)
+    paths = expand_demo_paths(args.demos)
+    # before any work: an output that is an input, or that cannot be written, is refused now
+    # rather than after minutes of training
+    check_output(args.out, "--out", _inputs(args, paths))
+    demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=args.allow_gaps)
     robot = _robot(args, demos[0].n_joints)
+    _check_reference(args, demos, robot)
+    if args.seed is not None:
+        _warn(
+            "--seed has no effect: the HSMMs are initialised deterministically (equal time "
+            "bins per demonstration) and no later step is random; drop --seed"
+        )
     print(
         f"read {len(demos)} demonstrations ({demos[0].n_joints} joints); robot model: "
         f"{'none (kinematic)' if robot is None else robot.source}"
@@ -154,8 +211,12 @@ def _cmd_fit(args) -> int:
     ks_cal = _demo_stiffness(demos, args, robot)
     ks, cal = ks_cal if ks_cal is not None else (None, None)
     if ks is not None:
-        lim = "--k-min/--k-max" if args.k_min is not None else f"preset {args.preset!r}"
-        print(f"stiffness from EMG with the limits of {lim}, gamma={args.gamma:g}")
+        lim = (
+            "--k-min/--k-max"
+            if args.k_min is not None
+            else f"preset {args.preset or DEFAULT_PRESET!r}"
+        )
+        print(f"stiffness from EMG with the limits of {lim}, gamma={_gamma(args):g}")
     k2 = args.states if args.states_stiffness is None else args.states_stiffness
     skill = Skill(
         n_states_motion=args.states,
@@ -163,7 +224,7 @@ def _cmd_fit(args) -> int:
         selection=args.select,
         max_duration=args.max_duration,
         n_iter=args.iter,
-        seed=args.seed,
+        seed=0 if args.seed is None else args.seed,
         verbose=_stderr_is_terminal(),  # a tqdm bar per model; else one line per model
     )
     skill.fit(
@@ -183,10 +244,32 @@ def _cmd_fit(args) -> int:
     return 0
 
 
+def _check_reference(args, demos, robot) -> None:
+    """``--reference equilibrium`` needs the robot model and force columns: say which flag."""
+    if args.reference != "equilibrium":
+        return
+    if robot is None:
+        raise _UsageError(
+            f"--reference equilibrium needs the robot model: the demonstrations have "
+            f"{demos[0].n_joints} joints and the built-in Panda has 7; give --urdf FILE "
+            "--ee-frame NAME of your arm, or use --reference measured"
+        )
+    missing = [d.path for d in demos if d.force is None]
+    if missing:
+        raise ValueError(
+            f"{missing[0]}: no force columns fx, fy, fz; --reference equilibrium needs them in "
+            "every demonstration (or use --reference measured)"
+        )
+
+
 def _cmd_stiffness(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths
     from hsmmgmr.demo_stiffness import add_stiffness_columns
 
-    demos = _read_demos(args.demos)
+    paths = expand_demo_paths(args.demos)
+    check_output(args.out, "--out", _inputs(args, paths), kind="dir", files=[p.name for p in paths])
+    demos = _read_demos(paths)
     robot = _robot(args, demos[0].n_joints)
     ks, _ = _demo_stiffness(demos, args, robot, force=True)
     paths = add_stiffness_columns(demos, ks, args.out)
@@ -202,8 +285,18 @@ def _cmd_stiffness(args) -> int:
 def _cmd_check(args) -> int:
     from hsmmgmr.data import describe_demo, expand_demo_paths
 
+    # Every file is checked, each error is reported with the message fit would give, and the
+    # status is 1 if fit would refuse any of them.
+    refused = 0
     for p in expand_demo_paths(args.demos):
-        info = describe_demo(p)
+        try:
+            info = describe_demo(p, allow_gaps=args.allow_gaps)
+        except (ValueError, OSError) as exc:
+            if args.debug:
+                raise
+            refused += 1
+            _error(args, exc)
+            continue
         emg = info.get("emg_channels") or []
         rate = info.get("rate_hz")
         emg_txt = "none"
@@ -219,14 +312,28 @@ def _cmd_check(args) -> int:
         )
         for w in info.get("warnings", []):
             _warn(w)
-    return 0
+        for msg in info.get("refusals", []):
+            _error(args, msg)
+        refused += bool(info.get("refusals"))
+    if refused:
+        print(f"{refused} file(s) would be refused by {PROG} fit", file=sys.stderr)
+    return 1 if refused else 0
 
 
 def _cmd_reproduce(args) -> int:
+    from pathlib import Path
+
+    from hsmmgmr._atomic import check_output, same_file
     from hsmmgmr.data import Demonstration, read_demo, write_demo
     from hsmmgmr.policies import make_policy, reproduce_kinematic
     from hsmmgmr.skill import Skill
 
+    # before any work: an output that is an input (the model, the demo) is refused
+    check_output(args.out, "--out", [args.model, args.start_from])
+    if args.video is not None:
+        check_output(args.video, "--video", [args.model, args.start_from])
+        if same_file(args.video, args.out):
+            raise _UsageError("--video and --out name the same file; give two paths")
     skill = Skill.load(args.model)
     if (args.start is None) == (args.start_from is None):
         raise _UsageError("give exactly one of --start q1,...,qn and --start-from DEMO.csv")
@@ -240,6 +347,14 @@ def _cmd_reproduce(args) -> int:
         )
     if args.duration is not None and not args.duration > 0:
         raise _UsageError(f"--duration must be > 0 s, got {args.duration}")
+    longest = float(np.max(skill.durations_))
+    if args.duration is not None and not args.duration <= MAX_DURATION_FACTOR * longest:
+        raise _UsageError(
+            f"--duration {args.duration:g} s is more than {MAX_DURATION_FACTOR:g} times the "
+            f"longest demonstration ({longest:.3g} s), after which the skill only holds its last "
+            f"pose; give at most {MAX_DURATION_FACTOR * longest:.4g} s"
+        )
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # as fit does for its --out
     if args.video is not None and args.simulate is None:
         raise _UsageError("--video needs --simulate button|box")
     dist, limit = skill.start_distance(q0), skill.start_distance_limit()
@@ -322,10 +437,15 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths
+    from hsmmgmr.plotting import FIGURES
     from hsmmgmr.skill import Skill
 
+    paths = expand_demo_paths(args.demos)
+    check_output(args.out, "--out", _inputs(args, paths), kind="dir", files=FIGURES)
     skill = Skill.load(args.model)
-    demos = _read_demos(args.demos)
+    demos = _read_demos(paths)
     if demos[0].n_joints != skill.n_joints_:
         raise _UsageError(
             f"the demonstrations have {demos[0].n_joints} joints, the model {skill.n_joints_}"
@@ -369,9 +489,8 @@ def _add_emg_options(p: argparse.ArgumentParser, switch: bool = True) -> None:
         )
     g.add_argument(
         "--preset",
-        default="button",
         choices=("button", "box"),
-        help="stiffness limits of the paper's task (Panda; default: button)",
+        help=f"stiffness limits of the paper's task (Panda; default: {DEFAULT_PRESET})",
     )
     g.add_argument(
         "--k-min", metavar="a,b,...", help="lowest joint stiffness, Nm/rad, one per joint"
@@ -382,7 +501,9 @@ def _add_emg_options(p: argparse.ArgumentParser, switch: bool = True) -> None:
     g.add_argument("--calibration-rest", metavar="F", help="rest EMG recording (CSV)")
     g.add_argument("--calibration-mvc", metavar="F", help="maximum voluntary contraction EMG (CSV)")
     g.add_argument(
-        "--gamma", type=float, default=15.0, help="robot/human stiffness ratio (default 15)"
+        "--gamma",
+        type=float,
+        help=f"robot/human stiffness ratio (default {DEFAULT_GAMMA:g})",
     )
     _add_robot_options(p)
 
@@ -447,8 +568,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_N_ITER,
         help=f"maximum EM iterations per model (default {DEFAULT_N_ITER}, as the studies)",
     )
-    p.add_argument("--seed", type=int, default=0, help="initialisation seed (default 0)")
-    p.add_argument("--out", required=True, metavar="model.npz", help="output model file")
+    p.add_argument(
+        "--seed",
+        type=int,
+        help="stored with the model; has no effect on training: the HSMMs are initialised "
+        "deterministically (equal time bins per demonstration), so the same demonstrations "
+        "always give the same model (a warning says so when it is given)",
+    )
+    p.add_argument(
+        "--allow-gaps",
+        action="store_true",
+        help="train on demonstrations with time gaps (a step longer than 10 times the median "
+        "sample step, refused by default as a dropout: the models interpolate across it)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="model.npz",
+        help="output model file (checked before training; replaced atomically: a failed save "
+        "keeps the previous file)",
+    )
     p.add_argument(
         "--reference",
         choices=("auto", "measured", "equilibrium"),
@@ -471,15 +610,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_emg_options(p, switch=False)
     p.set_defaults(func=_cmd_stiffness)
 
-    p = _common(sub, "check", help="validate demonstrations and print what they hold")
+    p = _common(
+        sub,
+        "check",
+        help="validate demonstrations, print what they hold and what fit would refuse "
+        "(exit status 1 if it would refuse any)",
+    )
     p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
+    p.add_argument(
+        "--allow-gaps", action="store_true", help="as fit --allow-gaps: do not report time gaps"
+    )
     p.set_defaults(func=_cmd_check)
 
     p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
     p.add_argument("model", metavar="model.npz")
     p.add_argument("--start", metavar="q1,...,qn", help="start joint angles [rad]")
     p.add_argument("--start-from", metavar="DEMO.csv", help="start at the first pose of a demo")
-    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: longest demo)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help=f"seconds (default: longest demo; at most {MAX_DURATION_FACTOR:g} times it)",
+    )
     p.add_argument(
         "--simulate",
         choices=("button", "box"),
@@ -513,6 +665,16 @@ def _check_counts(args) -> None:
     if getattr(args, "stiffness_from_emg", False) or args.command == "stiffness":
         if (args.calibration_rest is None) != (args.calibration_mvc is None):
             raise _UsageError("give both --calibration-rest and --calibration-mvc, or neither")
+    elif hasattr(args, "stiffness_from_emg"):
+        # these only shape the EMG -> stiffness mapping: silently ignored they would let the
+        # user believe the model was trained with them
+        for name in ("k_min", "k_max", "preset", "gamma", "calibration_rest", "calibration_mvc"):
+            if getattr(args, name) is not None:
+                flag = "--" + name.replace("_", "-")
+                raise _UsageError(
+                    f"{flag} only applies with --stiffness-from-emg (without it the stiffness "
+                    f"is read from the k1..kn columns); add --stiffness-from-emg or drop {flag}"
+                )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -524,7 +686,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     while i < len(raw):
         a = raw[i]
         nxt = raw[i + 1] if i + 1 < len(raw) else ""
-        if a in ("--start", "--joints") and len(nxt) > 1 and nxt[0] == "-":
+        if a in ("--start", "--joints", "--k-min", "--k-max") and len(nxt) > 1 and nxt[0] == "-":
             if nxt[1].isdigit() or nxt[1] == ".":
                 argv.append(f"{a}={nxt}")
                 i += 2
@@ -549,14 +711,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError, KeyError) as exc:
-        # CSVFormatError is a ValueError whose message names file, row and column.
+    except (ValueError, OSError, KeyError) as exc:
+        # CSVFormatError is a ValueError whose message names file, row and column; an OSError
+        # (a WriteError of an output, a disk full) is one line too, without a traceback.
         if args.debug:
             raise
-        msg = str(exc).strip().replace("\n", " ") or exc.__class__.__name__
-        if isinstance(exc, KeyError):
-            msg = f"missing {msg}"
-        print(f"{PROG} {args.command}: error: {msg}", file=sys.stderr)
+        _error(args, exc)
         return 1
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)

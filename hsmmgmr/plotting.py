@@ -15,7 +15,10 @@ from hsmmgmr._atomic import atomic_write  # noqa: E402
 from hsmmgmr.policies import reproduce_kinematic  # noqa: E402
 from hsmmgmr.preprocess import resample_uniform  # noqa: E402
 
-__all__ = ["plot_skill"]
+__all__ = ["plot_skill", "FIGURES"]
+
+#: The files :func:`plot_skill` writes into its folder.
+FIGURES = ("joint_angles.png", "stiffness_vs_angle.png", "stiffness_vs_time.png")
 
 
 def _save(fig, path: Path) -> None:
