@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -124,11 +125,43 @@ def _v1_models(z, path: Path) -> tuple[list[HSMM], dict[str, Any]]:
     return models, settings
 
 
+def _damaged(path: Path) -> str | None:
+    """Why a file that starts as a zip archive (an ``.npz``) is truncated or damaged, or None.
+
+    A skill stores its HSMMs as whole ``.npz`` files, uncompressed: a skill file cut in the
+    middle (an interrupted copy, a save before saves were atomic) still ends with the inner
+    archive's directory, and numpy would read the *inner* HSMM file as if it were the skill
+    ("not a saved hsmmgmr skill"). An intact archive starts at byte 0 of the file; a cut one
+    is found only after the bytes before it, or not at all.
+    """
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            return None  # not a zip archive at all: the caller's messages apply
+    hint = (
+        "truncated or damaged (an interrupted save or copy?): copy it again, or re-train it "
+        "with `hsmmgmr fit`"
+    )
+    try:
+        with zipfile.ZipFile(path) as zf:
+            first = min((i.header_offset for i in zf.infolist()), default=0)
+            bad = zf.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError):
+        return f"{path}: the skill file is {hint}"
+    if first != 0:
+        return f"{path}: the skill file is {hint} (its archive starts at byte {first}, not 0)"
+    if bad is not None:
+        return f"{path}: the skill file is {hint} (entry {bad!r} fails its checksum)"
+    return None
+
+
 def read_skill(cls: type, path: str | Path) -> Any:
     """A :class:`Skill` (``cls``) from a file written by :func:`write_skill` (or version 1)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
+    damaged = _damaged(path)
+    if damaged:
+        raise ValueError(damaged)
     try:
         z = np.load(path, allow_pickle=False)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is a user error here

@@ -1127,6 +1127,7 @@ def check_stiffness(k: np.ndarray, source: str, rows: np.ndarray | None = None) 
         a negative stiffness pushes the arm away from its reference.
     """
     k = np.asarray(k, dtype=np.float64)
+    k = k[:, None] if k.ndim == 1 else k  # (T,): one joint
     bad = ~(k > 0)
     if not np.any(bad):
         return

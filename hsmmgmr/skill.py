@@ -22,6 +22,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from hsmmgmr._skill_io import FORMAT, VERSION, read_skill, write_skill
+from hsmmgmr.data import check_stiffness
 from hsmmgmr.demo_stiffness import stiffness_from_emg
 from hsmmgmr.exceptions import NotFittedError
 from hsmmgmr.models import HSMM
@@ -426,6 +427,9 @@ class Skill:
             if len(stiffness) != len(demos):
                 raise ValueError(f"got {len(stiffness)} stiffness arrays for {len(demos)} demos")
             ks = list(stiffness)
+        # a stiffness <= 0 drags the learned profile down and is commanded as such
+        for m, (d, k) in enumerate(zip(demos, ks, strict=True)):
+            check_stiffness(k, getattr(d, "path", None) or f"demo {m}")
         if reference not in ("auto", "measured", "equilibrium"):
             raise ValueError(
                 f"reference must be 'auto', 'measured' or 'equilibrium', got {reference!r}"
@@ -529,9 +533,21 @@ class Skill:
         k : (T, J) stiffness [Nm/rad] (not clipped).
         """
         self.check_fitted()
-        q = np.asarray(q, dtype=np.float64)
+        q = self._angles(q, "regress_stiffness")
         x = np.hstack([q, np.zeros_like(q)])
         return self.stiffness_model_.regress(x, self.q_dims, self.out_dims)
+
+    def _angles(self, q, method: str) -> np.ndarray:
+        """``q`` as a (T, J) float array, or a ValueError naming the method and the shape (the
+        model's own message would count the columns of ``[q, dq]``, twice J)."""
+        q = np.asarray(q, dtype=np.float64)
+        J = self.n_joints_
+        if q.ndim != 2 or q.shape[1] != J:
+            raise ValueError(
+                f"{method}: q must be a (T, {J}) array of joint angles (one column per joint of "
+                f"the skill), got shape {q.shape}"
+            )
+        return q
 
     def start_distance(self, q0: np.ndarray) -> float:
         """Mahalanobis distance of a start pose to the nearest state of the motion model.
@@ -561,7 +577,7 @@ class Skill:
     def regress_velocity(self, q: np.ndarray) -> np.ndarray:
         """Batch GMR of model 1: (T, J) angles on the ``dt_`` grid -> (T, J) velocities."""
         self.check_fitted()
-        q = np.asarray(q, dtype=np.float64)
+        q = self._angles(q, "regress_velocity")
         x = np.hstack([q, np.zeros_like(q)])
         return self.motion_model_.regress(
             x, self.q_dims, self.out_dims, contracting=self.contracting
