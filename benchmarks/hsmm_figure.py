@@ -15,6 +15,8 @@ import sys
 
 import numpy as np
 
+from hsmmgmr._atomic import save_figure
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = (ROOT / ".." / "shared" / "data" / "2Dletters").resolve()
 
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
     fig.tight_layout()
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=80)
+    save_figure(fig, out, dpi=80)
     print(f"wrote {out}")
     return 0
 

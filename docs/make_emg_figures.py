@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.signal  # noqa: E402
 
+from hsmmgmr._atomic import save_figure
 from hsmmgmr.emg import (  # noqa: E402
     Calibration,
     activation_filter,
@@ -88,7 +89,7 @@ def fig_stages() -> None:
     for a in ax:
         a.axvspan(0, settle / fs, color="0.9", zorder=-1)
     fig.tight_layout()
-    fig.savefig(OUT / "emg_stages_uci.png", dpi=110)
+    save_figure(fig, OUT / "emg_stages_uci.png", dpi=110)
     plt.close(fig)
 
 
@@ -120,7 +121,7 @@ def fig_myo() -> None:
     ax[1].legend(fontsize=7, loc="upper right")
     ax[1].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(OUT / "emg_myo_lag.png", dpi=110)
+    save_figure(fig, OUT / "emg_myo_lag.png", dpi=110)
     plt.close(fig)
 
 
@@ -158,7 +159,7 @@ def fig_force() -> None:
     ax.set_title("openhdemg vastus lateralis, 2048 Hz, differential ch16 - ch15", fontsize=9)
     ax.legend(fontsize=7, loc="lower center")
     fig.tight_layout()
-    fig.savefig(OUT / "emg_force_openhdemg.png", dpi=110)
+    save_figure(fig, OUT / "emg_force_openhdemg.png", dpi=110)
     plt.close(fig)
 
 

@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from hsmmgmr._atomic import save_figure
 from hsmmgmr.robots.panda import TIP_RADIUS, Panda  # noqa: E402
 from hsmmgmr.robots.render import render_rollout, render_scene_png  # noqa: E402
 from hsmmgmr.robots.rollout import rollout, trajectory_policy  # noqa: E402
@@ -84,7 +85,7 @@ def main() -> None:
     ax[1].legend(fontsize=8)
     ax[0].set_title("Same scripted press (12 N at K_max), two stiffness presets")
     fig.tight_layout()
-    fig.savefig(OUT / "robots_button_stiffness.png", dpi=100)
+    save_figure(fig, OUT / "robots_button_stiffness.png", dpi=100)
     plt.close(fig)
 
     x, y, _ = box.box_start

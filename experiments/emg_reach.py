@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from experiments.common import mean_interval, wilson_interval
+from hsmmgmr._atomic import atomic_write, save_figure
 from hsmmgmr.emg import Envelope, fit_normalisation
 from hsmmgmr.models.decoder import LinearDecoder, MLPDecoder
 
@@ -1051,9 +1052,9 @@ def _clean(x):
 def write_results(out_dir: Path, results: dict) -> None:
     """``results.json`` and the CSV tables."""
     clean = _clean(results)
-    with open(out_dir / "results.json", "w") as fh:
+    with atomic_write(out_dir / "results.json", "w") as fh:
         json.dump(clean, fh, indent=1, allow_nan=False)
-    with open(out_dir / "table_conditions.csv", "w", newline="") as fh:
+    with atomic_write(out_dir / "table_conditions.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
             [
@@ -1077,14 +1078,14 @@ def write_results(out_dir: Path, results: dict) -> None:
     keys = ["decoder", "session", "index", "success", "completion_s", "reach_s", "false_grasps",
             "false_grasps_before_60s", "grasps", "grasp_crossings_far", "final_distance_m",
             "duration_s"]  # fmt: skip
-    with open(out_dir / "table_tasks.csv", "w", newline="") as fh:
+    with atomic_write(out_dir / "table_tasks.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([*keys, "target_x", "target_y", "target_z", "dir_x", "dir_y", "dir_z"])
         for t in clean["tasks"]:
             w.writerow([t[k] for k in keys] + t["target"] + t["direction"])
     svt = clean["success_vs_time"]
     names = [k for k in svt if k != "t_s"]
-    with open(out_dir / "table_success_vs_time.csv", "w", newline="") as fh:
+    with atomic_write(out_dir / "table_success_vs_time.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_allowed_s", *names])
         for i, t in enumerate(svt["t_s"]):
@@ -1113,7 +1114,7 @@ def make_figures(out: Path, results: dict, tr: dict) -> list[str]:
     ax.legend()
     ax.set_title("Success rate vs time allowed (seed Figs. 7-8)")
     fig.tight_layout()
-    fig.savefig(out / "success_vs_time.png", dpi=120)
+    save_figure(fig, out / "success_vs_time.png", dpi=120)
     plt.close(fig)
     names.append("success_vs_time.png")
 
@@ -1125,7 +1126,7 @@ def make_figures(out: Path, results: dict, tr: dict) -> list[str]:
     ax.set_ylabel("completion time [s] (grasped targets)")
     ax.set_title("Completion times")
     fig.tight_layout()
-    fig.savefig(out / "completion_times.png", dpi=120)
+    save_figure(fig, out / "completion_times.png", dpi=120)
     plt.close(fig)
     names.append("completion_times.png")
 
@@ -1143,7 +1144,7 @@ def make_figures(out: Path, results: dict, tr: dict) -> list[str]:
     axes[0][0].set_ylabel("y * time [s]")
     fig.suptitle("Direction dependence (seed Fig. 10; red = not grasped in time)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "direction_dependence.png", dpi=120)
+    save_figure(fig, out / "direction_dependence.png", dpi=120)
     plt.close(fig)
     names.append("direction_dependence.png")
 
@@ -1161,7 +1162,7 @@ def make_figures(out: Path, results: dict, tr: dict) -> list[str]:
     axes[0][0].set_ylabel("y [m]")
     fig.suptitle("Top view of the first three tasks (seed Fig. 11)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "trajectories.png", dpi=120)
+    save_figure(fig, out / "trajectories.png", dpi=120)
     plt.close(fig)
     names.append("trajectories.png")
 
@@ -1187,7 +1188,7 @@ def make_figures(out: Path, results: dict, tr: dict) -> list[str]:
     axes[3].set_xlabel("training time [s]")
     axes[3].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "training.png", dpi=110)
+    save_figure(fig, out / "training.png", dpi=110)
     plt.close(fig)
     names.append("training.png")
     return names

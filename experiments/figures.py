@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.tasks import make_task, paper_joint, task_axis
+from hsmmgmr._atomic import save_figure
 
 COLORS = {"1": "k", "const": "C5", "2a": "C0", "2b": "C2", "3": "C3", "4": "C1", "high": "C4"}
 #: Line style of a variant suffix (a base condition's lines are solid, condition 4's dashed).
@@ -220,7 +221,7 @@ def make_figures(out, cfg, skill, demos, ks, refs, examples, policies, results) 
 
     def save(fig, name):
         paths.append(out / name)
-        fig.savefig(paths[-1], dpi=80)
+        save_figure(fig, paths[-1], dpi=80)
         plt.close(fig)
 
     save(joint_angle_figure(cfg.task, skill.n_joints_, refs, ex3, n6), f"fig{n6}_joint_angles.png")

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.common import mean_interval, wilson_interval
+from hsmmgmr._atomic import atomic_write, save_figure
 from hsmmgmr.emg.filters import Envelope, envelope
 from hsmmgmr.emg.myo import MYO_CHANNELS, MYO_FS, label_periods, load_myo_readings
 from hsmmgmr.emg.states import (
@@ -794,9 +795,9 @@ def write_results(out: Path, results: dict) -> None:
     """``results.json``, ``table_conditions.csv`` (one row per condition/source) and
     ``table_trials.csv`` (one row per rollout)."""
     clean = _clean(results)
-    with open(out / "results.json", "w") as fh:
+    with atomic_write(out / "results.json", "w") as fh:
         json.dump(clean, fh, indent=1, allow_nan=False)
-    with open(out / "table_conditions.csv", "w", newline="") as fh:
+    with atomic_write(out / "table_conditions.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         keys = (
             "peak_force_n",
@@ -842,7 +843,7 @@ def write_results(out: Path, results: dict) -> None:
         "hold_s",
         "session",
     ]
-    with open(out / "table_trials.csv", "w", newline="") as fh:
+    with atomic_write(out / "table_trials.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for t in clean["per_trial"]:
@@ -915,7 +916,7 @@ def make_figures(out: Path, res: list, results: dict, cfg: Config) -> list[str]:
         fig.suptitle(f"trial {trial} ({plan.scenario}), operator EMG: {source}")
         fig.tight_layout()
         name = f"fig10_timeline_{source}.png"
-        fig.savefig(out / name, dpi=110)
+        save_figure(fig, out / name, dpi=110)
         plt.close(fig)
         names.append(name)
     conds = results["conditions"]
@@ -942,7 +943,7 @@ def make_figures(out: Path, res: list, results: dict, cfg: Config) -> list[str]:
         ax[j].set_xticks(range(len(keys)), keys, rotation=45, fontsize=7)
         ax[j].set_title(label, fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "metrics.png", dpi=110)
+    save_figure(fig, out / "metrics.png", dpi=110)
     plt.close(fig)
     names.append("metrics.png")
     return names

@@ -27,7 +27,7 @@ from os import PathLike
 from pathlib import Path
 from typing import IO
 
-__all__ = ["WriteError", "atomic_write", "check_output", "same_file"]
+__all__ = ["WriteError", "atomic_write", "check_output", "same_file", "save_figure"]
 
 
 class WriteError(OSError):
@@ -109,6 +109,16 @@ def atomic_write(
         if isinstance(exc, OSError) and not isinstance(exc, WriteError):
             raise _write_error(path, exc) from None
         raise
+
+
+def save_figure(fig, path: str | PathLike, **savefig_kwargs) -> Path:
+    """``fig.savefig(path, ...)`` through :func:`atomic_write` (the format from the suffix, as
+    ``savefig`` would take it; ``.png`` without one). Returns ``path`` as a Path."""
+    path = Path(path)
+    fmt = savefig_kwargs.pop("format", None) or path.suffix.lstrip(".").lower() or "png"
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format=fmt, **savefig_kwargs)
+    return path
 
 
 def _write_error(path, exc: OSError) -> WriteError:

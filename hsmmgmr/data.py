@@ -1138,7 +1138,7 @@ def check_stiffness(k: np.ndarray, source: str, rows: np.ndarray | None = None) 
         source,
         _row(rows, i),
         f"k{j + 1}",
-        f"stiffness {k[i, j]!r} Nm/rad{where} is not > 0 ({n_bad} such value"
+        f"stiffness {float(k[i, j])!r} Nm/rad{where} is not > 0 ({n_bad} such value"
         f"{'s' if n_bad > 1 else ''} in k1..k{k.shape[1]}); joint stiffness must be positive: "
         "fix the k columns (a sign or unit error?), or drop them and derive the stiffness from "
         "the EMG (--stiffness-from-emg)",
@@ -1247,7 +1247,7 @@ def _huge_problem(file: str, demo: Demonstration, rows, emg_rows) -> CSVFormatEr
                 file,
                 _row(r, i),
                 names[j],
-                f"value {arr[i, j]!r}{where} is beyond +-{MAX_ABS_VALUE:.0e}, the largest "
+                f"value {float(arr[i, j])!r}{where} is beyond +-{MAX_ABS_VALUE:.0e}, the largest "
                 "magnitude fit accepts (the units are rad, rad/s, Nm/rad, N and s): fix the "
                 "cell or the export",
             )

@@ -11,7 +11,7 @@ import numpy as np
 matplotlib.use("Agg")  # files only; no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
-from hsmmgmr._atomic import atomic_write  # noqa: E402
+from hsmmgmr._atomic import save_figure  # noqa: E402
 from hsmmgmr.policies import reproduce_kinematic  # noqa: E402
 from hsmmgmr.preprocess import resample_uniform  # noqa: E402
 
@@ -24,8 +24,7 @@ FIGURES = ("joint_angles.png", "stiffness_vs_angle.png", "stiffness_vs_time.png"
 def _save(fig, path: Path) -> None:
     """Write a figure atomically (a failed save keeps the previous figure) and close it."""
     try:
-        with atomic_write(path, "wb") as fh:
-            fig.savefig(fh, format=path.suffix.lstrip(".") or "png", dpi=90)
+        save_figure(fig, path, dpi=90)
     finally:
         plt.close(fig)
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.coop.sim import CONDITION_LABELS, SessionConfig, axis_names
+from hsmmgmr._atomic import save_figure
 
 _COLORS = {
     "oracle": "0.3",
@@ -53,7 +54,7 @@ def height_vs_target(logs: dict, scfg: SessionConfig, path: Path) -> Path:
     axes[0].legend(fontsize=7, ncol=3, loc="upper right")
     axes[0].set_title("Load position vs target, trial 0")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -87,7 +88,7 @@ def force_estimate(logs: dict, path: Path) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -117,7 +118,7 @@ def drift_effect(results: dict, path: Path) -> Path:
         ax.set_xlabel("condition")
         ax.set_title(lab, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -155,7 +156,7 @@ def learning_curve(results: dict, path: Path) -> Path:
             ax.set_xlabel("segment" if g is None else f"move along {g} (index)")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 

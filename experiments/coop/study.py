@@ -25,6 +25,7 @@ from experiments.coop.sim import (
     SessionConfig,
     run_session,
 )
+from hsmmgmr._atomic import atomic_write
 
 #: Per-trial metrics summarised with a 95 % interval over trials.
 METRICS = (
@@ -197,7 +198,7 @@ def write_csv(results: dict, out: Path) -> list[Path]:
     """conditions.csv (metric intervals), trials.csv (per trial), learning_curve.csv."""
     paths = []
     p = out / "conditions.csv"
-    with p.open("w", newline="") as f:
+    with atomic_write(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["condition", "metric", "mean", "ci95_lo", "ci95_hi", "n"])
         for c, d in results["conditions"].items():
@@ -205,7 +206,7 @@ def write_csv(results: dict, out: Path) -> list[Path]:
                 w.writerow([c, m, iv["mean"], iv["lo"], iv["hi"], iv["n"]])
     paths.append(p)
     p = out / "trials.csv"
-    with p.open("w", newline="") as f:
+    with atomic_write(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["condition", "trial", "diverged", *METRICS, "calib_r2_force_z", "wall_s"])
         for c, d in results["conditions"].items():
@@ -217,7 +218,7 @@ def write_csv(results: dict, out: Path) -> list[Path]:
                 )
     paths.append(p)
     p = out / "learning_curve.csv"
-    with p.open("w", newline="") as f:
+    with atomic_write(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["condition", "segment", "axis", "quantity", "mean", "ci95_lo", "ci95_hi"])
         for c, d in results["conditions"].items():
@@ -320,6 +321,6 @@ def run_study(cfg: StudyConfig, out_dir, log=print) -> dict:
     results["figures"] = [str(p) for p in figs]
     results["timings"]["total_s"] = time.perf_counter() - t0
     write_csv(results, out)
-    with (out / "results.json").open("w") as f:
+    with atomic_write(out / "results.json", "w") as f:
         json.dump(_jsonable(results), f, indent=1)
     return results
