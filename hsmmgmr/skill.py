@@ -214,6 +214,9 @@ class Skill:
     ) -> Skill:
         """Train both HSMMs from arrays (see :meth:`prepare` for shapes). Returns self."""
         self.calibration_ = None  # fit() sets the sEMG calibration the stiffness came from
+        for m, k in enumerate(ks):  # fit() has named the files already
+            if np.all(np.isfinite(np.asarray(k, dtype=np.float64))):  # NaN: prepare() says
+                check_stiffness(k, f"demo {m}")
         dt, z1, z2 = self.prepare(times, qs, ks, q_refs)
         self.reference_ = "measured" if q_refs is None else "equilibrium"
         J0 = z1[0].shape[1] // 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from hsmmgmr.data import (
     write_demo,
     write_emg_recording,
 )
+from hsmmgmr.exceptions import DataWarning
 
 FIXTURES = Path(__file__).resolve().parent / "data"
 
@@ -579,3 +581,63 @@ def test_swapped_calibration_names_both_files_and_the_channel(tmp_path):
     other = EMGRecording(mvc.time, mvc.emg, ("biceps", "deltoid"), path=mvc.path)
     with pytest.raises(ValueError, match="channel 'deltoid' is only in"):
         check_calibration(rest, other)
+
+
+# --------------------------------------------------------------------------- issue 25: refusals
+
+
+def _csv(path: Path, header: str, rows) -> Path:
+    path.write_text(header + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    return path
+
+
+def test_zero_based_joint_columns_are_refused(tmp_path):
+    """Issue 25, case 4: q0,q1,k0,k1 built a 1-joint skill and kept q0 as an extra column."""
+    rows = [(0.01 * i, 0.1 * i, 0.2, 10, 10) for i in range(5)]
+    p = _csv(tmp_path / "z.csv", "# a comment\ntime,q0,q1,k0,k1", rows)
+    with pytest.raises(CSVFormatError) as info:
+        read_demo(p)
+    assert (info.value.row, info.value.column) == (2, "q0")
+    assert "did you mean q1..q2? Rename q0..q1 to q1..q2" in str(info.value)
+    p = _csv(tmp_path / "k.csv", "time,q1,q2,k0,k1", rows)
+    with pytest.raises(CSVFormatError, match=r"column 'k0'.*did you mean k1\.\.k2"):
+        read_demo(p)
+
+
+def test_stiffness_must_be_positive_with_row_and_column(tmp_path):
+    """Issue 25, case 3: negative or zero stiffness columns were accepted."""
+    rows = [(0.01 * i, 0.1 * i, 0.2, 10, 10 - 5 * i) for i in range(5)]
+    with pytest.raises(CSVFormatError) as info:
+        read_demo(_csv(tmp_path / "k.csv", "# c\ntime,q1,q2,k1,k2", rows))
+    assert (info.value.row, info.value.column) == (5, "k2")
+    assert "stiffness 0.0 Nm/rad is not > 0 (3 such values in k1..k2)" in str(info.value)
+
+
+def test_fit_problems_without_a_file_name_samples(tmp_path):
+    """fit_problems on a Demonstration built in Python names sample indices and times."""
+    from hsmmgmr.data import fit_problems
+
+    t = np.arange(200) * 0.01
+    t[120:] += 5.0
+    q = np.column_stack([np.sin(t), np.cos(t)])
+    (gap,) = fit_problems(Demonstration(time=t, q=q))
+    assert "demonstration, column 'time': a gap of 5.01 s" in str(gap)
+    assert "(sample 119, t=1.19 s)" in str(gap) and gap.row is None
+    assert fit_problems(Demonstration(time=t, q=q), allow_gaps=True) == []
+
+
+def test_read_demos_for_fit_does_not_repeat_its_refusal_as_a_warning(tmp_path):
+    from hsmmgmr.data import read_demos_for_fit
+
+    t = np.arange(100) * 10.0  # ms
+    p = tmp_path / "ms.csv"
+    write_demo(p, Demonstration(time=t, q=np.column_stack([t / 1000, t / 2000])))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(CSVFormatError, match="time in ms"):
+            read_demos_for_fit([p])
+    assert not [w for w in caught if "time in ms" in str(w.message)]
+    with pytest.warns(DataWarning, match="time in ms"):
+        read_demo(p)  # the Python reader still only warns
+    with pytest.raises(ValueError, match="given 2 times"):
+        read_demos_for_fit([p, tmp_path / "." / "ms.csv"])

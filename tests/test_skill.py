@@ -136,6 +136,28 @@ def test_fit_input_errors():
         Skill(3, 3).fit_arrays(times, qs, [k[:, :1] for k in ks])
 
 
+def test_a_stiffness_that_is_not_positive_is_refused():
+    """Issue 25, case 3 through the Python API: all demos at k = -10 made the policy command
+    k = -10, one demo at -5 among good ones dragged the learned stiffness down."""
+    from hsmmgmr.data import CSVFormatError, Demonstration
+
+    times, qs, ks = _toy_demos(T=40)
+    ks_bad = [k.copy() for k in ks]
+    ks_bad[1][:, 0] = -5.0
+    with pytest.raises(CSVFormatError, match=r"demo 1, column 'k1': stiffness -5.0 Nm/rad at"):
+        Skill(3, 3).fit_arrays(times, qs, ks_bad)
+    demos = [
+        Demonstration(time=t, q=q, k=np.full_like(q, -10.0), path=f"d{m}.csv")
+        for m, (t, q) in enumerate(zip(times, qs, strict=True))
+    ]
+    with pytest.raises(CSVFormatError, match=r"d0\.csv, column 'k1': stiffness -10.0"):
+        Skill(3, 3).fit(demos)
+    # stiffness arrays given to fit (e.g. from the EMG) are checked alike
+    zero = np.column_stack([ks[1][:, 0], 0.0 * ks[1][:, 1]])
+    with pytest.raises(CSVFormatError, match=r"d1\.csv, column 'k2': stiffness 0.0"):
+        Skill(3, 3).fit(demos[1:2], stiffness=[zero])
+
+
 @pytest.fixture(scope="module")
 def teacher_files(tmp_path_factory):
     from hsmmgmr.robots.scenes import ButtonTask
