@@ -4,14 +4,14 @@ Sub-commands::
 
     hsmmgmr fit DEMOS... --states K [--states-stiffness K2] [--stiffness-from-emg
                 [--calibration-rest F --calibration-mvc F] (--preset P | --k-min .. --k-max ..)
-                [--urdf FILE --ee-frame NAME]] --out model.npz
+                [--urdf FILE --ee-frame NAME]] [--allow-gaps] --out model.npz
     hsmmgmr stiffness DEMOS... [--calibration-rest F --calibration-mvc F] [robot flags]
                 --out DIR
     hsmmgmr reproduce model.npz (--start q1,...,qn | --start-from DEMO.csv) --out traj.csv
                 [--duration S] [--simulate button|box [--video out.gif]]
     hsmmgmr compare RESULTS.json...
     hsmmgmr plot model.npz DEMOS... --out DIR
-    hsmmgmr check DEMOS...
+    hsmmgmr check DEMOS... [--allow-gaps]
 
 DEMOS may name files or folders (every ``*.csv`` in a folder, sorted). Without ``--urdf`` the
 robot model is the built-in Panda (7 joints); demonstrations of another arm need
@@ -20,6 +20,11 @@ robot model is the built-in Panda (7 joints); demonstrations of another arm need
 A user error (a malformed CSV, a missing file, a bad argument) ends with exit status 1 (2 for
 an unparsable command line) and one line on stderr naming the problem; never a traceback.
 ``--debug`` shows the traceback instead.
+
+Nothing is lost: every command checks its outputs before any work (an output that is one of
+its inputs, or that its folder cannot hold, is refused) and every file is replaced atomically
+(:mod:`hsmmgmr._atomic`). ``fit`` refuses the recordings :func:`hsmmgmr.data.fit_problems`
+finds (time in ms, gaps, spikes, ...) and ``check`` reports them with the same message.
 """
 
 from __future__ import annotations

@@ -1,5 +1,8 @@
 """hsmmgmr.policies: the condition policies against batch HSMM-GMR and closed forms."""
 
+import contextlib
+import signal
+
 import numpy as np
 import pytest
 
@@ -264,6 +267,26 @@ def test_lead_range_is_signed_and_bounds_the_reference():
 
 
 # ---------------------------------------------------------------- issue 25: t cannot freeze it
+@contextlib.contextmanager
+def _within(seconds: float):
+    """Fail (TimeoutError) instead of hanging when the block runs longer than ``seconds``: a
+    call that never returns (``t = inf`` used to) is interrupted by SIGALRM."""
+    if not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expire(signum, frame):
+        raise TimeoutError(f"did not return within {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def test_nan_or_inf_time_is_refused_and_does_not_poison_the_policy(skill_and_demos):
     """Issue 25, case 7 (NaN) and 8 (inf): a non-finite t is a named ValueError, and the
     policy keeps working afterwards (before, NaN returned NaN commands on every later tick and
@@ -272,12 +295,12 @@ def test_nan_or_inf_time_is_refused_and_does_not_poison_the_policy(skill_and_dem
     pol = make_policy("3", sk)
     pol(qs[0][0], np.zeros(3), 0.0)
     for bad in (np.nan, np.inf, -np.inf):
-        with pytest.raises(ValueError, match=r"t must be a finite time.*reset\(\)"):
+        with _within(5.0), pytest.raises(ValueError, match=r"t must be a finite time.*reset\(\)"):
             pol(qs[0][1], np.zeros(3), bad)
     out = pol(qs[0][1], np.zeros(3), sk.dt_)
     assert all(np.all(np.isfinite(o)) for o in out)
     fresh = make_policy("3", sk)
-    with pytest.raises(ValueError, match="t must be a finite time"):
+    with _within(5.0), pytest.raises(ValueError, match="t must be a finite time"):
         fresh(qs[0][0], np.zeros(3), np.inf)  # on the first call too
 
 
@@ -299,7 +322,7 @@ def test_a_huge_time_jump_is_refused_at_once(skill_and_demos):
     pol = make_policy("3", sk)
     pol(qs[0][0], np.zeros(3), 0.0)
     t0 = time.perf_counter()
-    with pytest.raises(ValueError, match=r"t jumped to 1000000\.0 s.*at most 1000 steps"):
+    with _within(5.0), pytest.raises(ValueError, match=r"t jumped to 1000000\.0 s.*1000 steps"):
         pol(qs[0][1], np.zeros(3), 1e6)
     assert time.perf_counter() - t0 < 1.0
     n = len(pol.trace_["t"])
@@ -310,6 +333,7 @@ def test_a_huge_time_jump_is_refused_at_once(skill_and_demos):
     held(qs[0][0], np.zeros(3), 0.0)
     held(qs[0][1], np.zeros(3), 0.2)
     t0 = time.perf_counter()
-    q_cmd, dq_cmd, k = held(qs[0][1], np.zeros(3), 1e9)
+    with _within(5.0):
+        q_cmd, dq_cmd, k = held(qs[0][1], np.zeros(3), 1e9)
     assert time.perf_counter() - t0 < 1.0
     assert np.all(dq_cmd == 0) and np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(k))
