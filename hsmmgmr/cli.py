@@ -204,6 +204,7 @@ def _cmd_fit(args) -> int:
     demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=args.allow_gaps)
     robot = _robot(args, demos[0].n_joints)
     _check_reference(args, demos, robot)
+    _check_max_duration(args, demos)
     if args.seed is not None:
         _warn(
             "--seed has no effect: the HSMMs are initialised deterministically (equal time "
@@ -247,6 +248,20 @@ def _cmd_fit(args) -> int:
     )
     print(f"wrote {path}")
     return 0
+
+
+def _check_max_duration(args, demos) -> None:
+    """``--max-duration`` beyond the longest demonstration (in its samples) describes nothing a
+    state can do, and the HSMM's memory grows with it (1e8 exhausts any machine): refused."""
+    if args.max_duration is None:
+        return
+    longest = max(int(round(d.duration / float(np.median(np.diff(d.time))))) + 1 for d in demos)
+    if args.max_duration > longest:
+        raise _UsageError(
+            f"--max-duration {args.max_duration} samples is longer than the longest "
+            f"demonstration ({longest} samples): no state can last longer than a whole "
+            f"demonstration; give at most {longest}"
+        )
 
 
 def _check_reference(args, demos, robot) -> None:

@@ -348,11 +348,28 @@ def test_negative_k_min_is_read_and_refused_by_name(demos, tmp_path, capsys):
 def test_a_huge_duration_is_refused_at_once(model, tmp_path, capsys):
     """Weaker point / acceptance: ``--duration 1e9`` ended in a MemoryError traceback; it is
     refused within a second, naming the largest valid duration."""
+    from hsmmgmr.skill import Skill
+
+    Skill.load(model)  # the first load imports the toolkit (JAX: seconds), which is not timed
     t0 = time.perf_counter()
     rc = main(["reproduce", str(model), "--start", "0,0", "--duration", "1e9"] + ["--out", "x.csv"])
     assert time.perf_counter() - t0 < 1.0
     assert rc == 2
     _err(capsys, "--duration 1e+09 s", "10 times the longest demonstration", "give at most")
+
+
+def test_a_huge_max_duration_is_refused_before_training(demos, tmp_path, capsys):
+    """Acceptance (run time bounded by the valid range): ``--max-duration 100000000`` made the
+    HSMM allocate 28 GB and end in a JAX traceback; it is refused before training."""
+    import hsmmgmr.skill  # noqa: F401 - the toolkit's import (JAX: seconds) is not timed
+
+    t0 = time.perf_counter()
+    out = str(tmp_path / "m.npz")
+    rc = main(["fit", str(demos), *FIT, "--max-duration", "100000000", "--out", out])
+    assert time.perf_counter() - t0 < 1.0
+    assert rc == 2
+    _err(capsys, "--max-duration 100000000 samples", "longest demonstration (220", "at most 220")
+    assert not (tmp_path / "m.npz").exists()
 
 
 def test_reference_equilibrium_without_urdf_names_the_flag(demos, tmp_path, capsys):
