@@ -36,23 +36,30 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hsmmgmr._cli_checks import (
+    DEFAULT_GAMMA,
+    DEFAULT_PRESET,
+    MAX_DURATION_FACTOR,
+    UsageError,
+    check_duration,
+    check_emg_flags,
+    check_max_duration,
+    check_reference,
+    check_reproduce_outputs,
+    inputs_of,
+    message,
+)
+
 __all__ = ["main", "build_parser"]
 
 
 PROG = "hsmmgmr"
 DEFAULT_N_ITER = 100  # = hsmmgmr.skill.DEFAULT_N_ITER (a test checks; not imported: fast --help)
-DEFAULT_PRESET = "button"  # --preset and --gamma default to None: so that giving them without
-DEFAULT_GAMMA = 15.0  # --stiffness-from-emg (where they do nothing) can be refused
-#: --duration may be at most this many times the longest demonstration: the skill describes
-#: nothing after its end (the policy holds the last pose), and a bad value (1e9 s) would
-#: otherwise allocate the whole reproduction before failing
-MAX_DURATION_FACTOR = 10.0
 # The sub-commands import the toolkit (JAX, MuJoCo, Pinocchio: seconds) inside their functions,
 # so that --help, --version and usage errors answer at once.
 
 
-class _UsageError(Exception):
-    """A command-line mistake found after parsing (reported on one line, exit status 2)."""
+_UsageError = UsageError  # a command-line mistake found after parsing (exit status 2)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -76,23 +83,8 @@ def _warn(msg: str) -> None:
     print(f"{PROG}: warning: {msg}", file=sys.stderr)
 
 
-def _message(exc: BaseException | str) -> str:
-    """One line for a user error: the message alone (an OSError without its ``[Errno n]``)."""
-    if isinstance(exc, str):
-        return exc
-    from hsmmgmr._atomic import WriteError
-
-    if isinstance(exc, OSError) and not isinstance(exc, WriteError) and exc.strerror:
-        msg = f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
-    else:
-        msg = str(exc).strip() or exc.__class__.__name__
-        if isinstance(exc, KeyError):
-            msg = f"missing {msg}"
-    return msg.replace("\n", " ")
-
-
 def _error(args, exc: BaseException | str) -> None:
-    print(f"{PROG} {args.command}: error: {_message(exc)}", file=sys.stderr)
+    print(f"{PROG} {args.command}: error: {message(exc)}", file=sys.stderr)
 
 
 def _stderr_is_terminal() -> bool:
@@ -148,17 +140,6 @@ def _gamma(args) -> float:
     return DEFAULT_GAMMA if args.gamma is None else float(args.gamma)
 
 
-def _inputs(args, paths) -> list:
-    """Every input file of a command: demonstrations, calibration recordings, URDF, model."""
-    return [
-        *paths,
-        getattr(args, "calibration_rest", None),
-        getattr(args, "calibration_mvc", None),
-        getattr(args, "urdf", None),
-        getattr(args, "model", None),
-    ]
-
-
 def _states(text: str) -> int | str:
     if text == "auto":
         return text
@@ -200,11 +181,11 @@ def _cmd_fit(args) -> int:
     paths = expand_demo_paths(args.demos)
     # before any work: an output that is an input, or that cannot be written, is refused now
     # rather than after minutes of training
-    check_output(args.out, "--out", _inputs(args, paths))
+    check_output(args.out, "--out", inputs_of(args, paths))
     demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=args.allow_gaps)
     robot = _robot(args, demos[0].n_joints)
-    _check_reference(args, demos, robot)
-    _check_max_duration(args, demos)
+    check_reference(args, demos, robot)
+    check_max_duration(args, demos)
     if args.seed is not None:
         _warn(
             "--seed has no effect: the HSMMs are initialised deterministically (equal time "
@@ -250,45 +231,15 @@ def _cmd_fit(args) -> int:
     return 0
 
 
-def _check_max_duration(args, demos) -> None:
-    """``--max-duration`` beyond the longest demonstration (in its samples) describes nothing a
-    state can do, and the HSMM's memory grows with it (1e8 exhausts any machine): refused."""
-    if args.max_duration is None:
-        return
-    longest = max(int(round(d.duration / float(np.median(np.diff(d.time))))) + 1 for d in demos)
-    if args.max_duration > longest:
-        raise _UsageError(
-            f"--max-duration {args.max_duration} samples is longer than the longest "
-            f"demonstration ({longest} samples): no state can last longer than a whole "
-            f"demonstration; give at most {longest}"
-        )
-
-
-def _check_reference(args, demos, robot) -> None:
-    """``--reference equilibrium`` needs the robot model and force columns: say which flag."""
-    if args.reference != "equilibrium":
-        return
-    if robot is None:
-        raise _UsageError(
-            f"--reference equilibrium needs the robot model: the demonstrations have "
-            f"{demos[0].n_joints} joints and the built-in Panda has 7; give --urdf FILE "
-            "--ee-frame NAME of your arm, or use --reference measured"
-        )
-    missing = [d.path for d in demos if d.force is None]
-    if missing:
-        raise ValueError(
-            f"{missing[0]}: no force columns fx, fy, fz; --reference equilibrium needs them in "
-            "every demonstration (or use --reference measured)"
-        )
-
-
 def _cmd_stiffness(args) -> int:
     from hsmmgmr._atomic import check_output
     from hsmmgmr.data import expand_demo_paths
     from hsmmgmr.demo_stiffness import add_stiffness_columns
 
     paths = expand_demo_paths(args.demos)
-    check_output(args.out, "--out", _inputs(args, paths), kind="dir", files=[p.name for p in paths])
+    check_output(
+        args.out, "--out", inputs_of(args, paths), kind="dir", files=[p.name for p in paths]
+    )
     demos = _read_demos(paths)
     robot = _robot(args, demos[0].n_joints)
     ks, _ = _demo_stiffness(demos, args, robot, force=True)
@@ -343,17 +294,11 @@ def _cmd_check(args) -> int:
 def _cmd_reproduce(args) -> int:
     from pathlib import Path
 
-    from hsmmgmr._atomic import check_output, same_file
     from hsmmgmr.data import Demonstration, read_demo, write_demo
     from hsmmgmr.policies import make_policy, reproduce_kinematic
     from hsmmgmr.skill import Skill
 
-    # before any work: an output that is an input (the model, the demo) is refused
-    check_output(args.out, "--out", [args.model, args.start_from])
-    if args.video is not None:
-        check_output(args.video, "--video", [args.model, args.start_from])
-        if same_file(args.video, args.out):
-            raise _UsageError("--video and --out name the same file; give two paths")
+    check_reproduce_outputs(args)  # before any work: no output may be an input
     skill = Skill.load(args.model)
     if (args.start is None) == (args.start_from is None):
         raise _UsageError("give exactly one of --start q1,...,qn and --start-from DEMO.csv")
@@ -367,13 +312,7 @@ def _cmd_reproduce(args) -> int:
         )
     if args.duration is not None and not args.duration > 0:
         raise _UsageError(f"--duration must be > 0 s, got {args.duration}")
-    longest = float(np.max(skill.durations_))
-    if args.duration is not None and not args.duration <= MAX_DURATION_FACTOR * longest:
-        raise _UsageError(
-            f"--duration {args.duration:g} s is more than {MAX_DURATION_FACTOR:g} times the "
-            f"longest demonstration ({longest:.3g} s), after which the skill only holds its last "
-            f"pose; give at most {MAX_DURATION_FACTOR * longest:.4g} s"
-        )
+    check_duration(args, skill)  # at most MAX_DURATION_FACTOR x the longest demonstration
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # as fit does for its --out
     if args.video is not None and args.simulate is None:
         raise _UsageError("--video needs --simulate button|box")
@@ -463,7 +402,7 @@ def _cmd_plot(args) -> int:
     from hsmmgmr.skill import Skill
 
     paths = expand_demo_paths(args.demos)
-    check_output(args.out, "--out", _inputs(args, paths), kind="dir", files=FIGURES)
+    check_output(args.out, "--out", inputs_of(args, paths), kind="dir", files=FIGURES)
     skill = Skill.load(args.model)
     demos = _read_demos(paths)
     if demos[0].n_joints != skill.n_joints_:
@@ -685,16 +624,7 @@ def _check_counts(args) -> None:
     if getattr(args, "stiffness_from_emg", False) or args.command == "stiffness":
         if (args.calibration_rest is None) != (args.calibration_mvc is None):
             raise _UsageError("give both --calibration-rest and --calibration-mvc, or neither")
-    elif hasattr(args, "stiffness_from_emg"):
-        # these only shape the EMG -> stiffness mapping: silently ignored they would let the
-        # user believe the model was trained with them
-        for name in ("k_min", "k_max", "preset", "gamma", "calibration_rest", "calibration_mvc"):
-            if getattr(args, name) is not None:
-                flag = "--" + name.replace("_", "-")
-                raise _UsageError(
-                    f"{flag} only applies with --stiffness-from-emg (without it the stiffness "
-                    f"is read from the k1..kn columns); add --stiffness-from-emg or drop {flag}"
-                )
+    check_emg_flags(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
