@@ -397,14 +397,16 @@ def _cmd_compare(args) -> int:
 
 def _cmd_plot(args) -> int:
     from hsmmgmr._atomic import check_output
-    from hsmmgmr.data import expand_demo_paths
+    from hsmmgmr.data import expand_demo_paths, read_demos_for_fit
     from hsmmgmr.plotting import FIGURES
     from hsmmgmr.skill import Skill
 
     paths = expand_demo_paths(args.demos)
     check_output(args.out, "--out", inputs_of(args, paths), kind="dir", files=FIGURES)
     skill = Skill.load(args.model)
-    demos = _read_demos(paths)
+    # the demonstrations a skill is plotted with are what fit accepts (a single row, time in
+    # ms, ... are named as fit names them); gaps are drawn as they are
+    demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=True)
     if demos[0].n_joints != skill.n_joints_:
         raise _UsageError(
             f"the demonstrations have {demos[0].n_joints} joints, the model {skill.n_joints_}"

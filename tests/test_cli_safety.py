@@ -266,6 +266,13 @@ def test_fit_refuses_the_recording_and_check_says_the_same(case, bad, demos, tmp
     assert check_line.split(": error: ", 1)[1] == fit_line.split(": error: ", 1)[1]
 
 
+def test_plot_names_a_single_row_file(bad, model, tmp_path, capsys):
+    """Weaker point: plot with a single-row file said '(1,) vs (1, 2) mismatch', no file."""
+    path, words = bad["one_row"]
+    assert main(["plot", str(model), str(path), "--out", str(tmp_path / "figs")]) == 1
+    _err(capsys, path.name, *words)
+
+
 def test_allow_gaps_trains_on_a_recording_with_a_gap(bad, demos, tmp_path, capsys):
     """Case 5: the gap refusal is overridden by an explicit option, and check accepts it."""
     path, _ = bad["gap"]
