@@ -129,6 +129,9 @@ def test_bad_out_paths_are_refused_before_training(demos, tmp_path, capsys):
         assert "--out" in cap.err and words in cap.err, cap.err
     assert main(["plot", "m.npz", str(demos), "--out", str(tmp_path / "afile")]) == 1
     _err(capsys, "--out", "is a file, not a folder")
+    # stiffness into the demonstrations' own folder: refused before any EMG is read
+    assert main(["stiffness", str(demos), "--out", str(demos)]) == 1
+    _err(capsys, "--out", "(its file reach_0.csv) is the input file")
 
 
 # ------------------------------------------------------------------------ 2. atomic saves
