@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hsmmgmr._atomic import atomic_write
 from hsmmgmr.emg.calibration import Calibration
 from hsmmgmr.models import HSMM, HSMMParams
 
@@ -67,7 +69,11 @@ def _model_bytes(model: HSMM) -> np.ndarray:
 
 
 def write_skill(skill: Any, path: str | Path) -> Path:
-    """Write a fitted skill to ``path`` (folders created); returns the path."""
+    """Write a fitted skill to ``path`` (folders created); returns the path.
+
+    The file is replaced atomically (:func:`hsmmgmr._atomic.atomic_write`): if writing fails
+    part-way, a :class:`hsmmgmr._atomic.WriteError` is raised and the previous file is intact.
+    """
     path = Path(path)
     settings = {k: getattr(skill, k) for k in _SETTINGS}
     data: dict[str, np.ndarray] = {
@@ -88,8 +94,8 @@ def write_skill(skill: Any, path: str | Path) -> Path:
             data[f"var_floor_{key}"] = np.asarray(fl)
     if skill.calibration_ is not None:
         data["calibration_json"] = np.asarray(json.dumps(skill.calibration_.to_dict()))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as fh:
+    # atomic: a save that fails part-way (disk full) leaves the previous model loadable
+    with atomic_write(path, "wb", make_parents=True) as fh:
         np.savez(fh, **data)
     return path
 
@@ -123,11 +129,43 @@ def _v1_models(z, path: Path) -> tuple[list[HSMM], dict[str, Any]]:
     return models, settings
 
 
+def _damaged(path: Path) -> str | None:
+    """Why a file that starts as a zip archive (an ``.npz``) is truncated or damaged, or None.
+
+    A skill stores its HSMMs as whole ``.npz`` files, uncompressed: a skill file cut in the
+    middle (an interrupted copy, a save before saves were atomic) still ends with the inner
+    archive's directory, and numpy would read the *inner* HSMM file as if it were the skill
+    ("not a saved hsmmgmr skill"). An intact archive starts at byte 0 of the file; a cut one
+    is found only after the bytes before it, or not at all.
+    """
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            return None  # not a zip archive at all: the caller's messages apply
+    hint = (
+        "truncated or damaged (an interrupted save or copy?): copy it again, or re-train it "
+        "with `hsmmgmr fit`"
+    )
+    try:
+        with zipfile.ZipFile(path) as zf:
+            first = min((i.header_offset for i in zf.infolist()), default=0)
+            bad = zf.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError):
+        return f"{path}: the skill file is {hint}"
+    if first != 0:
+        return f"{path}: the skill file is {hint} (its archive starts at byte {first}, not 0)"
+    if bad is not None:
+        return f"{path}: the skill file is {hint} (entry {bad!r} fails its checksum)"
+    return None
+
+
 def read_skill(cls: type, path: str | Path) -> Any:
     """A :class:`Skill` (``cls``) from a file written by :func:`write_skill` (or version 1)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
+    damaged = _damaged(path)
+    if damaged:
+        raise ValueError(damaged)
     try:
         z = np.load(path, allow_pickle=False)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is a user error here

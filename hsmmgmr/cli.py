@@ -4,14 +4,14 @@ Sub-commands::
 
     hsmmgmr fit DEMOS... --states K [--states-stiffness K2] [--stiffness-from-emg
                 [--calibration-rest F --calibration-mvc F] (--preset P | --k-min .. --k-max ..)
-                [--urdf FILE --ee-frame NAME]] --out model.npz
+                [--urdf FILE --ee-frame NAME]] [--allow-gaps] --out model.npz
     hsmmgmr stiffness DEMOS... [--calibration-rest F --calibration-mvc F] [robot flags]
                 --out DIR
     hsmmgmr reproduce model.npz (--start q1,...,qn | --start-from DEMO.csv) --out traj.csv
                 [--duration S] [--simulate button|box [--video out.gif]]
     hsmmgmr compare RESULTS.json...
     hsmmgmr plot model.npz DEMOS... --out DIR
-    hsmmgmr check DEMOS...
+    hsmmgmr check DEMOS... [--allow-gaps]
     hsmmgmr import SOURCE... --out DIR (ROS bags: --joints TOPIC [--wrench TOPIC] [--emg TOPIC];
                 XDF: --joint-stream NAME [--emg-stream NAME] [--marker-stream NAME]) [--segment ..]
 
@@ -22,6 +22,11 @@ robot model is the built-in Panda (7 joints); demonstrations of another arm need
 A user error (a malformed CSV, a missing file, a bad argument) ends with exit status 1 (2 for
 an unparsable command line) and one line on stderr naming the problem; never a traceback.
 ``--debug`` shows the traceback instead.
+
+Nothing is lost: every command checks its outputs before any work (an output that is one of
+its inputs, or that its folder cannot hold, is refused) and every file is replaced atomically
+(:mod:`hsmmgmr._atomic`). ``fit`` refuses the recordings :func:`hsmmgmr.data.fit_problems`
+finds (time in ms, gaps, spikes, ...) and ``check`` reports them with the same message.
 """
 
 from __future__ import annotations
@@ -33,6 +38,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hsmmgmr._cli_checks import (
+    DEFAULT_GAMMA,
+    DEFAULT_PRESET,
+    MAX_DURATION_FACTOR,
+    UsageError,
+    check_duration,
+    check_emg_flags,
+    check_max_duration,
+    check_reference,
+    check_reproduce_outputs,
+    inputs_of,
+    message,
+)
+
 __all__ = ["main", "build_parser"]
 
 
@@ -43,8 +62,7 @@ REPRODUCTIONS = ("gmr", "lqt")  # = hsmmgmr.skill.REPRODUCTIONS (a test checks, 
 # so that --help, --version and usage errors answer at once.
 
 
-class _UsageError(Exception):
-    """A command-line mistake found after parsing (reported on one line, exit status 2)."""
+_UsageError = UsageError  # a command-line mistake found after parsing (exit status 2)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -66,6 +84,10 @@ def _floats(text: str, name: str) -> np.ndarray:
 
 def _warn(msg: str) -> None:
     print(f"{PROG}: warning: {msg}", file=sys.stderr)
+
+
+def _error(args, exc: BaseException | str) -> None:
+    print(f"{PROG} {args.command}: error: {message(exc)}", file=sys.stderr)
 
 
 def _stderr_is_terminal() -> bool:
@@ -109,7 +131,16 @@ def _limits(args):
         raise _UsageError("give both --k-min and --k-max, or neither")
     if k_min is not None and k_min.size != k_max.size:
         raise _UsageError(f"--k-min has {k_min.size} values, --k-max {k_max.size}")
-    return stiffness_limits(args.preset, k_min, k_max)
+    for flag, v in (("--k-min", k_min), ("--k-max", k_max)):
+        if v is not None and np.any(v <= 0):
+            raise _UsageError(
+                f"{flag} must be > 0 Nm/rad for every joint, got {','.join(f'{x:g}' for x in v)}"
+            )
+    return stiffness_limits(args.preset or DEFAULT_PRESET, k_min, k_max)
+
+
+def _gamma(args) -> float:
+    return DEFAULT_GAMMA if args.gamma is None else float(args.gamma)
 
 
 def _states(text: str) -> int | str:
@@ -139,17 +170,30 @@ def _demo_stiffness(demos, args, robot, force: bool = False):
         preset=_limits(args),
         calibration_rest=args.calibration_rest,
         calibration_mvc=args.calibration_mvc,
-        gamma=args.gamma,
+        gamma=_gamma(args),
         return_calibration=True,
         robot=robot,
     )
 
 
 def _cmd_fit(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths, read_demos_for_fit
     from hsmmgmr.skill import Skill
 
-    demos = _read_demos(args.demos)
+    paths = expand_demo_paths(args.demos)
+    # before any work: an output that is an input, or that cannot be written, is refused now
+    # rather than after minutes of training
+    check_output(args.out, "--out", inputs_of(args, paths))
+    demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=args.allow_gaps)
     robot = _robot(args, demos[0].n_joints)
+    check_reference(args, demos, robot)
+    check_max_duration(args, demos)
+    if args.seed is not None:
+        _warn(
+            "--seed has no effect: the HSMMs are initialised deterministically (equal time "
+            "bins per demonstration) and no later step is random; drop --seed"
+        )
     print(
         f"read {len(demos)} demonstrations ({demos[0].n_joints} joints); robot model: "
         f"{'none (kinematic)' if robot is None else robot.source}"
@@ -157,8 +201,12 @@ def _cmd_fit(args) -> int:
     ks_cal = _demo_stiffness(demos, args, robot)
     ks, cal = ks_cal if ks_cal is not None else (None, None)
     if ks is not None:
-        lim = "--k-min/--k-max" if args.k_min is not None else f"preset {args.preset!r}"
-        print(f"stiffness from EMG with the limits of {lim}, gamma={args.gamma:g}")
+        lim = (
+            "--k-min/--k-max"
+            if args.k_min is not None
+            else f"preset {args.preset or DEFAULT_PRESET!r}"
+        )
+        print(f"stiffness from EMG with the limits of {lim}, gamma={_gamma(args):g}")
     k2 = args.states if args.states_stiffness is None else args.states_stiffness
     skill = Skill(
         n_states_motion=args.states,
@@ -166,7 +214,7 @@ def _cmd_fit(args) -> int:
         selection=args.select,
         max_duration=args.max_duration,
         n_iter=args.iter,
-        seed=args.seed,
+        seed=0 if args.seed is None else args.seed,
         verbose=_stderr_is_terminal(),  # a tqdm bar per model; else one line per model
         reproduction=args.reproduction,
     )
@@ -188,9 +236,15 @@ def _cmd_fit(args) -> int:
 
 
 def _cmd_stiffness(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths
     from hsmmgmr.demo_stiffness import add_stiffness_columns
 
-    demos = _read_demos(args.demos)
+    paths = expand_demo_paths(args.demos)
+    check_output(
+        args.out, "--out", inputs_of(args, paths), kind="dir", files=[p.name for p in paths]
+    )
+    demos = _read_demos(paths)
     robot = _robot(args, demos[0].n_joints)
     ks, _ = _demo_stiffness(demos, args, robot, force=True)
     paths = add_stiffness_columns(demos, ks, args.out)
@@ -206,8 +260,18 @@ def _cmd_stiffness(args) -> int:
 def _cmd_check(args) -> int:
     from hsmmgmr.data import describe_demo, expand_demo_paths
 
+    # Every file is checked, each error is reported with the message fit would give, and the
+    # status is 1 if fit would refuse any of them.
+    refused = 0
     for p in expand_demo_paths(args.demos):
-        info = describe_demo(p)
+        try:
+            info = describe_demo(p, allow_gaps=args.allow_gaps)
+        except (ValueError, OSError) as exc:
+            if args.debug:
+                raise
+            refused += 1
+            _error(args, exc)
+            continue
         emg = info.get("emg_channels") or []
         rate = info.get("rate_hz")
         emg_txt = "none"
@@ -223,14 +287,22 @@ def _cmd_check(args) -> int:
         )
         for w in info.get("warnings", []):
             _warn(w)
-    return 0
+        for msg in info.get("refusals", []):
+            _error(args, msg)
+        refused += bool(info.get("refusals"))
+    if refused:
+        print(f"{refused} file(s) would be refused by {PROG} fit", file=sys.stderr)
+    return 1 if refused else 0
 
 
 def _cmd_reproduce(args) -> int:
+    from pathlib import Path
+
     from hsmmgmr.data import Demonstration, read_demo, write_demo
     from hsmmgmr.policies import make_policy, reproduce_kinematic
     from hsmmgmr.skill import Skill
 
+    check_reproduce_outputs(args)  # before any work: no output may be an input
     skill = Skill.load(args.model)
     if (args.start is None) == (args.start_from is None):
         raise _UsageError("give exactly one of --start q1,...,qn and --start-from DEMO.csv")
@@ -244,6 +316,8 @@ def _cmd_reproduce(args) -> int:
         )
     if args.duration is not None and not args.duration > 0:
         raise _UsageError(f"--duration must be > 0 s, got {args.duration}")
+    check_duration(args, skill)  # at most MAX_DURATION_FACTOR x the longest demonstration
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # as fit does for its --out
     if args.video is not None and args.simulate is None:
         raise _UsageError("--video needs --simulate button|box")
     dist, limit = skill.start_distance(q0), skill.start_distance_limit()
@@ -331,10 +405,17 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from hsmmgmr._atomic import check_output
+    from hsmmgmr.data import expand_demo_paths, read_demos_for_fit
+    from hsmmgmr.plotting import FIGURES
     from hsmmgmr.skill import Skill
 
+    paths = expand_demo_paths(args.demos)
+    check_output(args.out, "--out", inputs_of(args, paths), kind="dir", files=FIGURES)
     skill = Skill.load(args.model)
-    demos = _read_demos(args.demos)
+    # the demonstrations a skill is plotted with are what fit accepts (a single row, time in
+    # ms, ... are named as fit names them); gaps are drawn as they are
+    demos = read_demos_for_fit([str(p) for p in paths], allow_gaps=True)
     if demos[0].n_joints != skill.n_joints_:
         raise _UsageError(
             f"the demonstrations have {demos[0].n_joints} joints, the model {skill.n_joints_}"
@@ -474,9 +555,8 @@ def _add_emg_options(p: argparse.ArgumentParser, switch: bool = True) -> None:
         )
     g.add_argument(
         "--preset",
-        default="button",
         choices=("button", "box"),
-        help="stiffness limits of the paper's task (Panda; default: button)",
+        help=f"stiffness limits of the paper's task (Panda; default: {DEFAULT_PRESET})",
     )
     g.add_argument(
         "--k-min", metavar="a,b,...", help="lowest joint stiffness, Nm/rad, one per joint"
@@ -487,7 +567,9 @@ def _add_emg_options(p: argparse.ArgumentParser, switch: bool = True) -> None:
     g.add_argument("--calibration-rest", metavar="F", help="rest EMG recording (CSV)")
     g.add_argument("--calibration-mvc", metavar="F", help="maximum voluntary contraction EMG (CSV)")
     g.add_argument(
-        "--gamma", type=float, default=15.0, help="robot/human stiffness ratio (default 15)"
+        "--gamma",
+        type=float,
+        help=f"robot/human stiffness ratio (default {DEFAULT_GAMMA:g})",
     )
     _add_robot_options(p)
 
@@ -552,8 +634,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_N_ITER,
         help=f"maximum EM iterations per model (default {DEFAULT_N_ITER}, as the studies)",
     )
-    p.add_argument("--seed", type=int, default=0, help="initialisation seed (default 0)")
-    p.add_argument("--out", required=True, metavar="model.npz", help="output model file")
+    p.add_argument(
+        "--seed",
+        type=int,
+        help="stored with the model; has no effect on training: the HSMMs are initialised "
+        "deterministically (equal time bins per demonstration), so the same demonstrations "
+        "always give the same model (a warning says so when it is given)",
+    )
+    p.add_argument(
+        "--allow-gaps",
+        action="store_true",
+        help="train on demonstrations with time gaps (a step longer than 10 times the median "
+        "sample step, refused by default as a dropout: the models interpolate across it)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="model.npz",
+        help="output model file (checked before training; replaced atomically: a failed save "
+        "keeps the previous file)",
+    )
     p.add_argument(
         "--reproduction",
         choices=REPRODUCTIONS,
@@ -584,15 +684,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_emg_options(p, switch=False)
     p.set_defaults(func=_cmd_stiffness)
 
-    p = _common(sub, "check", help="validate demonstrations and print what they hold")
+    p = _common(
+        sub,
+        "check",
+        help="validate demonstrations, print what they hold and what fit would refuse "
+        "(exit status 1 if it would refuse any)",
+    )
     p.add_argument("demos", nargs="+", metavar="DEMO.csv", help=demos_help)
+    p.add_argument(
+        "--allow-gaps", action="store_true", help="as fit --allow-gaps: do not report time gaps"
+    )
     p.set_defaults(func=_cmd_check)
 
     p = _common(sub, "reproduce", help="reproduce a trained skill from a start pose")
     p.add_argument("model", metavar="model.npz")
     p.add_argument("--start", metavar="q1,...,qn", help="start joint angles [rad]")
     p.add_argument("--start-from", metavar="DEMO.csv", help="start at the first pose of a demo")
-    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: longest demo)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help=f"seconds (default: longest demo; at most {MAX_DURATION_FACTOR:g} times it)",
+    )
     p.add_argument(
         "--simulate",
         choices=("button", "box"),
@@ -692,6 +805,7 @@ def _check_counts(args) -> None:
     if getattr(args, "stiffness_from_emg", False) or args.command == "stiffness":
         if (args.calibration_rest is None) != (args.calibration_mvc is None):
             raise _UsageError("give both --calibration-rest and --calibration-mvc, or neither")
+    check_emg_flags(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -703,7 +817,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     while i < len(raw):
         a = raw[i]
         nxt = raw[i + 1] if i + 1 < len(raw) else ""
-        if a in ("--start", "--joints") and len(nxt) > 1 and nxt[0] == "-":
+        if a in ("--start", "--joints", "--k-min", "--k-max") and len(nxt) > 1 and nxt[0] == "-":
             if nxt[1].isdigit() or nxt[1] == ".":
                 argv.append(f"{a}={nxt}")
                 i += 2
@@ -728,14 +842,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError, KeyError) as exc:
-        # CSVFormatError is a ValueError whose message names file, row and column.
+    except (ValueError, OSError, KeyError) as exc:
+        # CSVFormatError is a ValueError whose message names file, row and column; an OSError
+        # (a WriteError of an output, a disk full) is one line too, without a traceback.
         if args.debug:
             raise
-        msg = str(exc).strip().replace("\n", " ") or exc.__class__.__name__
-        if isinstance(exc, KeyError):
-            msg = f"missing {msg}"
-        print(f"{PROG} {args.command}: error: {msg}", file=sys.stderr)
+        _error(args, exc)
         return 1
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)

@@ -104,3 +104,24 @@ def test_cli_reproduce_with_lqt(skill, tmp_path, capsys):
         assert read_demo(out).n_joints == 3
     a, b = read_demo(tmp_path / "lqt.csv"), read_demo(tmp_path / "gmr.csv")
     assert not np.allclose(a.q, b.q)
+
+
+def test_lqt_path_refuses_bad_times_at_once(skill):
+    """The lqt ticks refuse a NaN / inf / backwards time and a jump of more than
+    MAX_CATCH_UP_STEPS filter steps, in O(1) and with nothing changed, as the gmr path does."""
+    import time
+
+    pol = ImpedancePolicy(skill, HSMMStiffness(skill))
+    q = skill.q_start_.copy()
+    pol(q, np.zeros(3), 0.0)
+    out = pol(q, np.zeros(3), 0.01)
+    for bad, match in ((np.nan, "finite"), (np.inf, "finite"), (0.005, "backwards")):
+        with pytest.raises(ValueError, match=match):
+            pol(q, np.zeros(3), bad)
+    tic = time.perf_counter()
+    with pytest.raises(ValueError, match="jumped"):
+        pol(q, np.zeros(3), 1e6)
+    assert time.perf_counter() - tic < 1.0
+    again = pol(q, np.zeros(3), 0.01)  # nothing advanced by the refused calls
+    for a, b in zip(out, again, strict=True):
+        np.testing.assert_array_equal(a, b)
