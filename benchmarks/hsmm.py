@@ -423,6 +423,41 @@ def main(argv=None) -> int:
         ("tick, policies.OnlineGMRGroup (p99)", float(np.percentile(lat, 99)), "us", "<= 50 us")
     )
 
+    # --- the policy's whole control tick, both reproductions (a 7-joint skill, K = 15 / 20) --
+    # Skill.fit_arrays on the same workload (100 Hz), then ImpedancePolicy called once per
+    # dt_ (each call one tick: the filters, and for lqt the prediction and the Riccati plan)
+    import warnings
+
+    from hsmmgmr.policies import HSMMStiffness, ImpedancePolicy
+    from hsmmgmr.skill import Skill
+
+    # every other sample: 500 samples at 100 Hz, the button study's 5 s demonstrations
+    dt_s = 0.01
+    half1, half2 = [z[::2] for z in demos1], [z[::2] for z in demos2]
+    times = [dt_s * np.arange(z.shape[0]) for z in half1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # EM iteration limits of the quick run
+        sk = Skill(
+            n_states_motion=K,
+            n_states_stiffness=K_STIFFNESS,
+            n_iter=30 if args.quick else 100,
+            trim_rest=None,
+            var_floor=None,
+        ).fit_arrays(times, [z[:, :7] for z in half1], [z[:, 7:] for z in half2])
+    zero = np.zeros(7)
+    qh = half1[1][:, :7]
+    for repro in ("gmr", "lqt"):
+        pol = ImpedancePolicy(sk, HSMMStiffness(sk), reproduction=repro, stop_at_end=False)
+        lat, _ = ticks(lambda t, pol=pol: pol(qh[t], zero, t * sk.dt_), pol.reset, n=len(qh))
+        if repro == "lqt":
+            tr = pol._tracker
+            note = f"H={tr.horizon}, {'compiled' if tr.compiled else 'numpy'} Riccati"
+        else:
+            note = ""
+        rows.append((f"policy tick, {repro} (median) {note}", float(np.median(lat)), "us", ""))
+        goal = "<= 1000 us" if repro == "lqt" else ""
+        rows.append((f"policy tick, {repro} (p99)", float(np.percentile(lat, 99)), "us", goal))
+
     if args.long:
         env = dict(os.environ)
         res = subprocess.run(

@@ -1136,6 +1136,82 @@ static PyObject* LqtFirst(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   Py_RETURN_NONE;
 }
 
+// spd_inverse(S (H n n), out (H n n, written)): the inverses of H symmetric positive definite
+// matrices by Cholesky (the tracker's precisions of its moment-matched covariances; numpy's
+// batched inv costs ~5 us a 14 x 14 matrix in call and LU overhead). Each inverse is
+// symmetrised. ValueError naming the first matrix that is not positive definite.
+static PyObject* SpdInverse(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 2) {
+    PyErr_SetString(PyExc_TypeError, "spd_inverse(S, out)");
+    return nullptr;
+  }
+  const Py_ssize_t H = PyObject_Length(args[0]);
+  if (H < 0) return nullptr;
+  Py_buffer vs, vo;
+  if (PyObject_GetBuffer(args[0], &vs, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return nullptr;
+  const Py_ssize_t nn = H > 0 ? vs.len / static_cast<Py_ssize_t>(sizeof(double)) / H : 0;
+  Py_ssize_t n = 0;
+  while ((n + 1) * (n + 1) <= nn) ++n;
+  PyBuffer_Release(&vs);
+  if (H == 0 || n * n != nn) {
+    PyErr_SetString(PyExc_ValueError, "spd_inverse: S must be (H, n, n) float64, H >= 1");
+    return nullptr;
+  }
+  if (!GetF64(args[0], H * n * n, false, "S", &vs)) return nullptr;
+  if (!GetF64(args[1], H * n * n, true, "out", &vo)) {
+    PyBuffer_Release(&vs);
+    return nullptr;
+  }
+  const double* S = static_cast<const double*>(vs.buf);
+  double* out = static_cast<double*>(vo.buf);
+  std::vector<double> L(n * n), Li(n * n);
+  Py_ssize_t bad = -1;
+  for (Py_ssize_t t = 0; t < H && bad < 0; ++t) {
+    const double* A = S + t * n * n;
+    std::fill(L.begin(), L.end(), 0.0);
+    for (Py_ssize_t r = 0; r < n && bad < 0; ++r)
+      for (Py_ssize_t c = 0; c <= r; ++c) {
+        double a = 0.5 * (A[r * n + c] + A[c * n + r]);
+        for (Py_ssize_t k = 0; k < c; ++k) a -= L[r * n + k] * L[c * n + k];
+        if (r == c) {
+          if (!(a > 0.0)) {
+            bad = t;
+            break;
+          }
+          L[r * n + r] = std::sqrt(a);
+        } else {
+          L[r * n + c] = a / L[c * n + c];
+        }
+      }
+    if (bad >= 0) break;
+    // Li = L^-1 (lower), then S^-1 = Li^T Li
+    std::fill(Li.begin(), Li.end(), 0.0);
+    for (Py_ssize_t c = 0; c < n; ++c) {
+      Li[c * n + c] = 1.0 / L[c * n + c];
+      for (Py_ssize_t r = c + 1; r < n; ++r) {
+        double a = 0.0;
+        for (Py_ssize_t k = c; k < r; ++k) a -= L[r * n + k] * Li[k * n + c];
+        Li[r * n + c] = a / L[r * n + r];
+      }
+    }
+    double* O = out + t * n * n;
+    for (Py_ssize_t i = 0; i < n; ++i)
+      for (Py_ssize_t j = 0; j <= i; ++j) {
+        double a = 0.0;
+        for (Py_ssize_t k = i; k < n; ++k) a += Li[k * n + i] * Li[k * n + j];
+        O[i * n + j] = a;
+        O[j * n + i] = a;
+      }
+  }
+  PyBuffer_Release(&vs);
+  PyBuffer_Release(&vo);
+  if (bad >= 0) {
+    PyErr_Format(PyExc_ValueError, "spd_inverse: matrix %zd is not positive definite", bad);
+    return nullptr;
+  }
+  Py_RETURN_NONE;
+}
+
 // online_run(state, lb (T K), h (T K, written)) -> number of rows filtered before the first
 // one that no state can explain (T when there is none): online_step over a whole sequence,
 // without a Python call per row (HSMM.forward). Rows from the lost one on are left as they
@@ -1390,6 +1466,8 @@ static PyMethodDef kMethods[] = {
      METH_FASTCALL, "online_predict(state, out (n, K)): predicted occupancy, state unchanged"},
     {"lqt_first", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(LqtFirst)),
      METH_FASTCALL, "lqt_first(A, B, mu, Q, R, xi0, u): first LQT control (Riccati); writes u"},
+    {"spd_inverse", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(SpdInverse)),
+     METH_FASTCALL, "spd_inverse(S (H, n, n), out): inverses by Cholesky; writes out"},
     {"online_run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(OnlineRun)),
      METH_FASTCALL, "online_run(state, lb (T, K), h (T, K)) -> rows filtered; writes h"},
     {"regression_new", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)()>(RegressionNew)),

@@ -256,12 +256,15 @@ class OnlineTracker:
             n_ok = int(np.argmin(has))
             occ[n_ok:] = occ[n_ok - 1] if n_ok > 0 else self.h_
         mu, cov = mixture_reference(occ, self._means, self._covs, self._offsets)
-        Q = np.linalg.inv(cov)
-        Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
         if self.compiled:
+            kern = _ffi.kernel()
+            Q = np.empty_like(cov)
+            kern.spd_inverse(cov, Q)
             u0 = np.empty(self.n_pos)
-            _ffi.kernel().lqt_first(self.A, self.B, mu, Q, self.control_cost, xi0, u0)
+            kern.lqt_first(self.A, self.B, mu, Q, self.control_cost, xi0, u0)
         else:
+            Q = np.linalg.inv(cov)
+            Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
             u0, _, _ = lqt_riccati(self.A, self.B, mu, Q, self.control_cost, xi0)
         xi1 = self.A @ xi0 + self.B @ u0
         d = self.n_pos

@@ -158,3 +158,24 @@ def test_compiled_riccati_equals_numpy(n_m_H):
     A, B, mu, Q, R, xi0 = _problem(np.random.default_rng(0), 4, 2, 3)
     with pytest.raises(ValueError, match="positive definite"):
         _ffi.kernel().lqt_first(A, B, mu, Q, -np.eye(2), xi0, np.empty(2))
+
+
+@pytest.mark.skipif(
+    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
+    reason="the compiled HSMM kernel is not built",
+)
+def test_compiled_spd_inverse_equals_numpy():
+    """The kernel's Cholesky inverses (the tracker's precisions) = numpy.linalg.inv (1e-12
+    relative to the inverse's size), symmetric; a matrix that is not PD is named."""
+    from hsmmgmr.models import _ffi
+
+    rng = np.random.default_rng(4)
+    S = np.stack([_spd(rng, 14) for _ in range(30)])
+    out = np.empty_like(S)
+    _ffi.kernel().spd_inverse(S, out)
+    ref = np.linalg.inv(S)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(out, np.swapaxes(out, 1, 2))
+    S[7] = -np.eye(14)
+    with pytest.raises(ValueError, match="matrix 7 is not positive definite"):
+        _ffi.kernel().spd_inverse(S, out)
