@@ -43,8 +43,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hsmmgmr.models import GMM, FilterLostError, OnlineRegressorGroup
-from hsmmgmr.models.dmp import DMP
+from hsmmgmr.models import FilterLostError, OnlineRegressorGroup
+from hsmmgmr.reproduction import make_policy, reproduce_kinematic  # re-exported
+from hsmmgmr.stiffness_sources import (  # re-exported: the conditions' sources live there
+    ConstantStiffness,
+    TimeProfileStiffness,
+    fit_dmp_stiffness,
+    fit_gmm_stiffness,
+    time_normalised_stiffness,
+)
 
 __all__ = [
     "OnlineGMR",
@@ -135,47 +142,6 @@ class OnlineGMR(OnlineGMRGroup):
 
     def step(self, x: np.ndarray) -> np.ndarray:  # type: ignore[override]
         return super().step(x)[0]
-
-
-class ConstantStiffness:
-    """Constant joint stiffness ``k`` (J,) [Nm/rad] (conditions 1 and ``high``)."""
-
-    def __init__(self, k: np.ndarray) -> None:
-        k = np.asarray(k, dtype=np.float64)
-        if k.ndim != 1 or not np.all(np.isfinite(k)) or np.any(k < 0):
-            raise ValueError(f"k must be a finite non-negative (J,) vector, got {k!r}")
-        self.k = k
-
-    def reset(self) -> None:  # stateless
-        return None
-
-    def step(self, q: np.ndarray, t: float) -> np.ndarray:
-        return self.k.copy()
-
-
-class TimeProfileStiffness:
-    """Time-driven stiffness: linear interpolation of a profile ``k(t)`` (conditions 2a, 2b).
-
-    Parameters
-    ----------
-    t : (N,) increasing times [s]; k : (N, J) stiffness [Nm/rad]. Held constant outside.
-    """
-
-    def __init__(self, t: np.ndarray, k: np.ndarray) -> None:
-        t = np.asarray(t, dtype=np.float64)
-        k = np.asarray(k, dtype=np.float64)
-        if t.ndim != 1 or k.ndim != 2 or k.shape[0] != t.size or t.size < 2:
-            raise ValueError(f"t (N,) and k (N, J) mismatch: {t.shape}, {k.shape}")
-        if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(k)):
-            raise ValueError("t must be strictly increasing and k finite")
-        self.t = t
-        self.k = k
-
-    def reset(self) -> None:
-        return None
-
-    def step(self, q: np.ndarray, t: float) -> np.ndarray:
-        return np.array([np.interp(t, self.t, self.k[:, j]) for j in range(self.k.shape[1])])
 
 
 class HSMMStiffness:
@@ -599,190 +565,3 @@ class ImpedancePolicy:
             "invalid_filter_steps": int(self.n_invalid_),
             "lost_filter_ticks": int(self.n_lost_),
         }
-
-
-# ---------------------------------------------------------------------- baselines' fitting
-def time_normalised_stiffness(
-    times: Sequence[np.ndarray], ks: Sequence[np.ndarray], n_samples: int | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Put demonstrated stiffness profiles on a common time axis of the mean duration.
-
-    Each demonstration's time is scaled linearly onto ``[0, T_mean]`` (T_mean the mean
-    duration), then resampled at ``n_samples`` points (default: the mean number of samples).
-
-    Returns
-    -------
-    t : (N,) common time [s]; k_each : (M, N, J) resampled profiles; k_mean : (N, J).
-    """
-    if len(times) == 0 or len(times) != len(ks):
-        raise ValueError("times and ks must be non-empty and of equal length")
-    durs = np.array([np.asarray(t, float)[-1] - np.asarray(t, float)[0] for t in times])
-    if np.any(durs <= 0):
-        raise ValueError("every demonstration must have a positive duration")
-    T_mean = float(durs.mean())
-    if n_samples is None:
-        n_samples = int(round(np.mean([len(t) for t in times])))
-    t = np.linspace(0.0, T_mean, n_samples)
-    each = []
-    for tm, km in zip(times, ks, strict=True):
-        tm = np.asarray(tm, float)
-        km = np.asarray(km, float)
-        s = (tm - tm[0]) / (tm[-1] - tm[0]) * T_mean
-        each.append(np.column_stack([np.interp(t, s, km[:, j]) for j in range(km.shape[1])]))
-    each = np.stack(each)
-    return t, each, each.mean(axis=0)
-
-
-def fit_dmp_stiffness(
-    times: Sequence[np.ndarray], ks: Sequence[np.ndarray], n_basis: int = 30
-) -> TimeProfileStiffness:
-    """Condition 2a: one DMP per joint fitted to the mean time-normalised stiffness profile.
-
-    A DMP learns a single trajectory, so the demonstrations are put on a common time axis
-    (:func:`time_normalised_stiffness`) and averaged; the DMP's rollout over that axis is the
-    time-driven stiffness command. Like every DMP it starts at rest at the first value.
-    """
-    t, _, k_mean = time_normalised_stiffness(times, ks)
-    dmp = DMP(n_basis=n_basis).fit(t, k_mean)
-    k_roll = np.asarray(dmp.rollout(t=t), dtype=np.float64)
-    if isinstance(k_roll, tuple):  # tolerate (y, dy, ddy) style returns
-        k_roll = k_roll[0]
-    if k_roll.ndim == 1:
-        k_roll = k_roll[:, None]
-    return TimeProfileStiffness(t, k_roll)
-
-
-def fit_gmm_stiffness(
-    times: Sequence[np.ndarray],
-    ks: Sequence[np.ndarray],
-    n_components: int = 20,
-    seed: int = 0,
-) -> TimeProfileStiffness:
-    """Condition 2b: GMM on ``[t, k]`` of all demonstrations, GMR ``k(t)`` (time-driven).
-
-    The demonstrations' times are scaled onto the mean duration first (as for the DMP), so the
-    mixture models the same phase at the same time.
-    """
-    t, each, _ = time_normalised_stiffness(times, ks)
-    X = np.vstack([np.column_stack([t, e]) for e in each])
-    J = each.shape[2]
-    g = GMM(n_components, seed=seed).fit(X)
-    k_t = np.asarray(g.predict(t[:, None], [0], list(range(1, J + 1))), dtype=np.float64)
-    return TimeProfileStiffness(t, k_t)
-
-
-def make_policy(
-    condition: str,
-    skill,
-    times: Sequence[np.ndarray] | None = None,
-    ks: Sequence[np.ndarray] | None = None,
-    k_constant: np.ndarray | None = None,
-    k_high: np.ndarray | None = None,
-    n_basis: int = 30,
-    n_components: int | None = None,
-    horizon: float | None = None,
-    seed: int = 0,
-    **policy_options,
-) -> ImpedancePolicy:
-    """Build the policy of one condition of the study.
-
-    Parameters
-    ----------
-    condition : one of :data:`CONDITIONS`.
-    skill : fitted :class:`hsmmgmr.skill.Skill`.
-    times, ks : the demonstrations' timestamps and stiffness (needed for 2a, 2b and the
-        default constant of condition 1).
-    k_constant : (J,) stiffness of condition 1; None -> the per-joint mean demonstrated
-        stiffness (same average compliance as the demonstrations, no regulation).
-    k_high : (J,) stiffness of ``high``; required for it (e.g. the preset's K_max).
-    n_basis : DMP basis functions (2a). n_components : GMM components (2b); None -> the
-        stiffness model's K.
-    horizon : see :class:`ImpedancePolicy`.
-    **policy_options : passed to :class:`ImpedancePolicy` (``windup_margin``, ``speed_limit``,
-        ``joint_margin``, ``stop_at_end``).
-
-    Returns
-    -------
-    ImpedancePolicy
-    """
-    condition = str(condition)
-    if condition not in CONDITIONS:
-        raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
-    if condition in ("3", "4"):
-        return ImpedancePolicy(skill, HSMMStiffness(skill), horizon=horizon, **policy_options)
-    if condition == "high":
-        if k_high is None:
-            raise ValueError("condition 'high' needs k_high")
-        k_high = np.asarray(k_high, dtype=np.float64)
-        return ImpedancePolicy(
-            skill,
-            ConstantStiffness(k_high),
-            k_hi=np.maximum(k_high, skill.k_max_),
-            horizon=horizon,
-            **policy_options,
-        )
-    if condition == "1":
-        if k_constant is None:
-            if ks is None:
-                raise ValueError("condition 1 needs k_constant or the demonstrated ks")
-            k_constant = np.vstack([np.asarray(k, float) for k in ks]).mean(axis=0)
-        return ImpedancePolicy(
-            skill, ConstantStiffness(k_constant), horizon=horizon, **policy_options
-        )
-    if times is None or ks is None:
-        raise ValueError(f"condition {condition} needs the demonstrations' times and ks")
-    if condition == "2a":
-        src = fit_dmp_stiffness(times, ks, n_basis=n_basis)
-    else:
-        K = skill.stiffness_model_.n_states if n_components is None else n_components
-        src = fit_gmm_stiffness(times, ks, n_components=K, seed=seed)
-    return ImpedancePolicy(skill, src, horizon=horizon, **policy_options)
-
-
-def reproduce_kinematic(
-    skill,
-    q0: np.ndarray,
-    duration: float | None = None,
-    policy: ImpedancePolicy | None = None,
-) -> dict[str, np.ndarray]:
-    """Reproduce a skill without a robot: the "measured" angles follow the reference exactly.
-
-    Each tick of ``skill.dt_``, ``q`` is set to the policy's ``q_cmd`` (perfect tracking) and
-    the policy is called with it; this is the open-loop HSMM-GMR reproduction used for plots
-    and for ``hsmmgmr reproduce`` without ``--simulate``.
-
-    Parameters
-    ----------
-    skill : fitted :class:`hsmmgmr.skill.Skill`.
-    q0 : (J,) start angles [rad].
-    duration : seconds to reproduce; None -> the longest demonstration.
-    policy : the policy to drive; None -> the proposed method (condition 3).
-
-    Returns
-    -------
-    dict with ``time`` (N,), ``q`` (N, J), ``dq`` (N, J) reference velocity, ``k`` (N, J),
-    and ``guards``: how often each bound of the policy acted (:meth:`ImpedancePolicy.guards`).
-    """
-    skill.check_fitted()
-    q = np.asarray(q0, dtype=np.float64).copy()
-    J = skill.n_joints_
-    if q.shape != (J,) or not _all_finite(q):
-        raise ValueError(f"q0 must be {J} finite joint angles, got {q0!r}")
-    if duration is None:
-        duration = float(np.max(skill.durations_))
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
-    pol = policy if policy is not None else ImpedancePolicy(skill, HSMMStiffness(skill))
-    pol.reset()
-    n = int(np.floor(duration / skill.dt_ + 1e-9)) + 1
-    t = skill.dt_ * np.arange(n)
-    Q = np.empty((n, J))
-    DQ = np.empty((n, J))
-    Kk = np.empty((n, J))
-    for i in range(n):
-        q_cmd, dq_cmd, k = pol(q, np.zeros(J), t[i])
-        Q[i], DQ[i], Kk[i] = q_cmd, dq_cmd, k
-        # Perfect tracking: next measurement is the next reference.
-        q = q_cmd + dq_cmd * skill.dt_
-    guards = pol.guards() if hasattr(pol, "guards") else {}
-    return {"time": t, "q": Q, "dq": DQ, "k": Kk, "guards": guards}
