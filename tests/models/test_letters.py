@@ -138,17 +138,80 @@ def test_skill_floor_closed_loop_beats_time_free_gmr(rows):
 
 def test_closed_loop_numbers_are_the_documented_ones(rows):
     """Regression guard for the table of docs/models.md (means over 26 letters, measured:
-    DTW HSMM 7.933, GMR 2.485, DMP 0.441; end HSMM 36.95, GMR 4.751, DMP 0.792), to 2 %.
+    DTW HSMM 7.933, GMR 2.485, DMP 0.441, tracker 0.477; end HSMM 36.95, GMR 4.751, DMP 0.792,
+    tracker 0.837), to 2 %.
     The DMP (mean goal, open loop in time) is the best of the three on both metrics."""
-    got = {k: _mean(rows, k) for k in ("dtw_hsmm", "dtw_gmr", "dtw_dmp", "end_gmr", "end_dmp")}
+    got = {
+        k: _mean(rows, k)
+        for k in ("dtw_hsmm", "dtw_gmr", "dtw_dmp", "end_gmr", "end_dmp", "dtw_lqt", "end_lqt")
+    }
     want = {
         "dtw_hsmm": 7.933,
         "dtw_gmr": 2.485,
         "dtw_dmp": 0.441,
         "end_gmr": 4.751,
         "end_dmp": 0.792,
+        "dtw_lqt": 0.477,
+        "end_lqt": 0.837,
     }
     for k, w in want.items():
         assert got[k] == pytest.approx(w, rel=0.02), k
     assert _mean(rows, "dtw_dmp") < min(_mean(rows, "dtw_hsmm"), _mean(rows, "dtw_gmr"))
     assert _mean(rows, "end_dmp") < min(_mean(rows, "end_hsmm"), _mean(rows, "end_gmr"))
+
+
+def test_tracker_on_letter_c_follows_the_plan_and_returns_after_a_push():
+    """``online_tracker`` on 2Dletters' C: the closed-loop path is the tracker's plan (each
+    point the plan's next position from the previous one, its own velocity carried), it ends
+    near the held-out end, and pushed sideways it comes back (the push moves x by 5 units in
+    all; measured on C: DTW 0.453, pushed 1.591 with end error 1.332, HSMM-GMR pushed 1.889 /
+    2.244)."""
+    from benchmarks.letters import final_state, track
+
+    demos = load_letter("C")
+    train, test = demos[:-1], demos[-1]
+    m = fit_hsmm(train)
+    fin = final_state(m, train)
+    path = track(m, test[0, :2], test.shape[0], final=fin)
+    tr = m.online_tracker([0, 1], [2, 3], DT, final_state=fin)
+    for t in range(5):
+        np.testing.assert_allclose(tr.step(path[t])[0], path[t + 1], rtol=0, atol=1e-12)
+    assert dtw_mean_distance(path, test[:, :2]) < 0.6
+    pushed = track(m, test[0, :2], test.shape[0], push=True, final=fin)
+    assert dtw_mean_distance(pushed, test[:, :2]) < 1.8
+    assert np.linalg.norm(pushed[-1] - test[-1, :2]) < 1.5
+
+
+def test_tracker_under_the_push_all_letters(rows):
+    """Acceptance (issue 19): pushed sideways (+0.5 / -0.5 a step for 10 steps at 30 % of the
+    motion), the tracker (H and R by its rule) keeps mean end error <= 1.5 and DTW <= 1.2, far
+    below HSMM-GMR's. Measured means: tracker DTW 0.988 / end 0.991; HSMM-GMR 5.000 / 9.484,
+    its contracting gains 2.590 / 4.867, time-free GMR 3.632 / 6.074."""
+    assert _mean(rows, "end_lqt_push") <= 1.5
+    assert _mean(rows, "dtw_lqt_push") <= 1.2
+    for other in ("hsmm", "hsmm_c", "gmr"):
+        assert _mean(rows, "dtw_lqt_push") < 0.5 * _mean(rows, f"dtw_{other}_push"), other
+        assert _mean(rows, "end_lqt_push") < 0.5 * _mean(rows, f"end_{other}_push"), other
+
+
+def test_tracker_is_the_best_position_driven_reproduction(rows):
+    """Nominal closed loop: the tracker beats every HSMM-GMR variant and time-free GMR on both
+    means (measured DTW 0.477 / end 0.837 against the floored HSMM-GMR's 0.768 / 1.908, the
+    contracting gains' 1.007 / 3.296, GMR's 2.482 / 4.752)."""
+    for other in ("hsmm", "hsmm_floor", "hsmm_floorx", "hsmm_c", "gmr"):
+        assert _mean(rows, "dtw_lqt") < _mean(rows, f"dtw_{other}"), other
+        assert _mean(rows, "end_lqt") < _mean(rows, f"end_{other}"), other
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured: the tracker's mean DTW 0.477 and end error 0.837 stay above the DMP's "
+    "0.441 / 0.792 (the DMP is given the time and the mean goal; medians 0.460 / 0.809 vs "
+    "0.436 / 0.637); see docs/models.md",
+)
+def test_tracker_matches_the_dmp(rows):
+    """Acceptance item of issue 19: the tracker with its rule-chosen H and R at or below the
+    DMP's mean DTW and end error. Not met (xfail reason); strict, so that it fails the day it
+    passes."""
+    assert _mean(rows, "dtw_lqt") <= _mean(rows, "dtw_dmp")
+    assert _mean(rows, "end_lqt") <= _mean(rows, "end_dmp")
