@@ -174,6 +174,8 @@ TRIAL_KEYS = (
     "mean_free_motion_stiffness",
     "mean_contact_stiffness",
     "max_excursion_m",
+    "phase_lag_s",
+    "motion_window_s",
 )
 
 
@@ -219,6 +221,10 @@ def aggregate_condition(trials: Sequence[Mapping], description: str = "") -> dic
     for key in TRIAL_KEYS:
         out[key] = _nanmean_or_none([t.get(key) for t in trials])
     out["peak_force_max_n"] = _finite_or_none(max((t.get("peak_force_n") or 0.0) for t in trials))
+    out["max_excursion_max_m"] = _finite_or_none(
+        max((t.get("max_excursion_m") or 0.0) for t in trials)
+    )
+    out["trials_beyond_5cm"] = int(sum((t.get("max_excursion_m") or 0.0) > 0.05 for t in trials))
     rho = np.array(
         [[np.nan if r is None else r for r in t["scc_per_joint"]] for t in trials], dtype=float
     )
@@ -498,8 +504,8 @@ def markdown_summary(results: Mapping) -> str:
     lines = [
         f"| condition | n | success [95 % CI] | fragile | SCC all | SCC j{j} | contact ticks "
         f"stiff | free ticks stiff | contact k j{j} [Nm/rad] | pos RMSE [m] | peak F [N] | "
-        "max excursion [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "max excursion [m] | largest / > 5 cm | phase lag [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def ci(p):
@@ -517,7 +523,9 @@ def markdown_summary(results: Mapping) -> str:
             f" | {ci(pl.get('contact_stiff_share'))} | {ci(pl.get('free_stiff_share'))} | "
             f"{ci(pl.get('mean_contact_stiffness_paper_joint'))} | "
             f"{_fmt(c['rmse_position_m'], '.4f')} | {_fmt(c['peak_force_n'], '.1f')} | "
-            f"{_fmt(c.get('max_excursion_m'), '.3f')} |"
+            f"{_fmt(c.get('max_excursion_m'), '.3f')} | "
+            f"{_fmt(c.get('max_excursion_max_m'), '.3f')} / {c.get('trials_beyond_5cm', '-')} | "
+            f"{_fmt(c.get('phase_lag_s'), '.2f')} |"
         )
     tests = results.get("paired_tests") or []
     if tests:
