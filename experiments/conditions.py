@@ -444,6 +444,7 @@ def _run_job(job: dict) -> dict:
     if hasattr(pol, "guards"):
         st.update(pol.guards())
     st["motion_ended_at_s"] = getattr(pol, "ended_at_", None)
+    st["scc_paper_joint_motion"] = motion_scc(log, w["joint"], st["motion_ended_at_s"])
     st.update(phase_lag(pol))
     st["diverged"] = bool(log.events.get("diverged", False))
     return {
@@ -453,6 +454,19 @@ def _run_job(job: dict) -> dict:
         "stats": st,
         "log": log if job["keep_log"] else None,
     }
+
+
+def motion_scc(log, joint: int, ended_at: float | None) -> float | None:
+    """|SCC| of the paper's joint over the motion only: the samples up to the policy's end of
+    the motion (``ended_at``; the whole rollout when it never ended). The whole-rollout SCC
+    also counts the rest after the end, whose length differs between reproductions (the arm
+    settling onto a held reference under a held stiffness adds ties in k). None where the
+    angle or the stiffness does not vary (no rank order)."""
+    t = np.asarray(log.time, dtype=np.float64)
+    sel = t - t[0] <= (np.inf if ended_at is None else ended_at) + 1e-9
+    _, rho = scc_joint_stiffness(np.asarray(log.q)[sel], np.asarray(log.k)[sel])
+    r = rho[joint]
+    return None if not np.isfinite(r) else float(abs(r))
 
 
 def phase_lag(pol) -> dict:

@@ -176,6 +176,7 @@ TRIAL_KEYS = (
     "max_excursion_m",
     "phase_lag_s",
     "motion_window_s",
+    "scc_paper_joint_motion",
 )
 
 
@@ -504,8 +505,8 @@ def markdown_summary(results: Mapping) -> str:
     lines = [
         f"| condition | n | success [95 % CI] | fragile | SCC all | SCC j{j} | contact ticks "
         f"stiff | free ticks stiff | contact k j{j} [Nm/rad] | pos RMSE [m] | peak F [N] | "
-        "max excursion [m] | largest / > 5 cm | phase lag [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"max excursion [m] | largest / > 5 cm | phase lag [s] | SCC j{j} motion |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def ci(p):
@@ -525,7 +526,8 @@ def markdown_summary(results: Mapping) -> str:
             f"{_fmt(c['rmse_position_m'], '.4f')} | {_fmt(c['peak_force_n'], '.1f')} | "
             f"{_fmt(c.get('max_excursion_m'), '.3f')} | "
             f"{_fmt(c.get('max_excursion_max_m'), '.3f')} / {c.get('trials_beyond_5cm', '-')} | "
-            f"{_fmt(c.get('phase_lag_s'), '.2f')} |"
+            f"{_fmt(c.get('phase_lag_s'), '.2f')} | "
+            f"{_fmt(c.get('scc_paper_joint_motion'), '.2f')} |"
         )
     tests = results.get("paired_tests") or []
     if tests:
