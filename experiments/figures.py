@@ -7,8 +7,9 @@
   demonstrations (from sEMG) and the commanded stiffness of conditions 2a (DMP), 2b (GMM) and
   3 (HSMM) in trial 0.
 - ``fig8_position_force.png`` / ``fig10_position_force.png``: measured end-effector position and
-  contact force on the task axis (z for the button, y for the box), every condition, trial 0,
-  with the demonstrations.
+  contact force on the task axis (z for the button, y for the box) in trial 0, one row per
+  condition group (the paper's conditions, condition 1's sweep, the hold, the tracking
+  reproduction), with the demonstrations in grey.
 - ``success_rates.png``: success per condition with the 95 % interval and a legend of the
   condition codes.
 
@@ -128,23 +129,78 @@ def stiffness_figure(task: str, refs, examples, joints, fig_no: str = "7"):
     return fig
 
 
+#: The condition groups of fig. 8 / 10, one row each (a group is drawn when one of its
+#: conditions ran); a condition may appear in two groups (3 is the reference of two).
+GROUPS = (
+    ("the paper's conditions", ("1", "const", "2a", "2b", "3", "4", "high")),
+    ("condition 1's gain sweep", ("1", "1x3", "1x10", "1-low", "1x3-low", "1x10-low")),
+    ("under the hold", ("2a-hold", "2b-hold", "3-hold", "3-lqt-hold")),
+    ("tracking reproduction (LQT) vs eq. 20", ("3", "3-lqt", "4", "4-lqt")),
+)
+_GROUP_STYLES = ("-", "--", "-.", ":")
+
+
 def position_force_figure(task: str, refs, examples, axis: int, fig_no: str = "8"):
-    """Fig. 8 / 10: measured end-effector position and contact force on the task axis, every
-    condition of trial 0 and the demonstrations; a legend of the conditions on each panel."""
+    """Fig. 8 / 10: measured end-effector position and contact force on the task axis in trial
+    0, one row per condition group (:data:`GROUPS`) with the demonstrations in grey; within a
+    row every condition has its own colour and line style, the legend is outside the data, and
+    a column shares its y-range so the rows compare at a glance."""
     plt = _plt()
     ax_name = "xyz"[axis]
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained")
-    _demo_lines(a1, refs.time, [p[:, axis] for p in refs.ee_pos])
-    _demo_lines(a2, refs.time, [f[:, axis] for f in refs.force])
-    for c, ex in examples.items():
-        t = ex.time - ex.time[0]
-        a1.plot(t, ex.ee_pos[:, axis], label=c, **style(c))
-        a2.plot(t, ex.contact_force[:, axis], label=c, **style(c))
-    a1.set_ylabel(f"end-effector {ax_name} [m]")
-    a2.set_ylabel(f"contact force f{ax_name} [N]")
-    for a in (a1, a2):
+    groups = [(g, [c for c in names if c in examples]) for g, names in GROUPS]
+    groups = [(g, cs) for g, cs in groups if cs]
+    rest = [c for c in examples if not any(c in cs for _, cs in groups)]
+    if rest:
+        groups.append(("other", rest))
+    fig, axes = plt.subplots(
+        len(groups),
+        2,
+        figsize=(13, 2.7 * len(groups) + 0.8),
+        sharex=True,
+        sharey="col",
+        squeeze=False,
+        layout="constrained",
+    )
+    for (gname, cs), (a1, a2) in zip(groups, axes, strict=True):
+        _demo_lines(a1, refs.time, [p[:, axis] for p in refs.ee_pos])
+        _demo_lines(a2, refs.time, [f[:, axis] for f in refs.force])
+        for i, c in enumerate(cs):
+            ex = examples[c]
+            t = ex.time - ex.time[0]
+            kw = {"color": f"C{i % 10}", "ls": _GROUP_STYLES[i % 4], "lw": 1.4}
+            a1.plot(t, ex.ee_pos[:, axis], label=c, **kw)
+            a2.plot(t, ex.contact_force[:, axis], label=c, **kw)
+        a1.set_ylabel(f"end-effector {ax_name} [m]")
+        a2.set_ylabel(f"contact force f{ax_name} [N]")
+        a1.set_title(gname, fontsize=9, loc="left")
+        a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    # One-sample impact peaks would set the force column's range and flatten every press;
+    # the range covers 99.5 % of the samples drawn (and the demonstrations), the clipped
+    # peaks are named in the panels' titles.
+    drawn = [
+        ex.contact_force[:, axis]
+        for cs in (g[1] for g in groups)
+        for ex in (examples[c] for c in cs)
+    ] + [f[:, axis] for f in refs.force]
+    allf = np.concatenate(drawn)
+    lo, hi = np.percentile(allf, [0.25, 99.75])
+    pad = 0.15 * max(hi - lo, 1.0)
+    lo, hi = lo - pad, hi + pad
+    for (_, cs), (_, a2) in zip(groups, axes, strict=True):
+        peaks = [
+            (c, float(v)) for c in cs for v in (examples[c].contact_force[:, axis].min(),) if v < lo
+        ] + [
+            (c, float(v)) for c in cs for v in (examples[c].contact_force[:, axis].max(),) if v > hi
+        ]
+        if peaks:
+            a2.set_title(
+                "beyond the axis: " + ", ".join(f"{c} {v:.0f} N" for c, v in peaks),
+                fontsize=8,
+                loc="left",
+            )
+    axes[0, 1].set_ylim(lo, hi)
+    for a in axes[-1]:
         a.set_xlabel("t [s]")
-        a.legend(fontsize=7, ncol=2, title="condition", title_fontsize=7)
     _title(fig, f"{task}: measured position and force, trial 0 (fig. {fig_no})")
     return fig
 
