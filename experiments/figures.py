@@ -60,9 +60,10 @@ def _title(fig, text: str) -> None:
     fig.suptitle(textwrap.fill(text, width=max(30, int(width_in * 9.5))), fontsize=11)
 
 
-def _demo_lines(ax, xs, ys) -> None:
+def _demo_lines(ax, xs, ys, label: bool = True) -> None:
     for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
-        ax.plot(x, y, color=DEMO_COLOR, lw=0.8, label="demonstrations" if i == 0 else None)
+        name = "demonstrations" if i == 0 and label else None
+        ax.plot(x, y, color=DEMO_COLOR, lw=0.8, label=name)
 
 
 def joint_angle_figure(task: str, n_joints: int, refs, ex3, fig_no: str = "6"):
@@ -162,13 +163,14 @@ def position_force_figure(task: str, refs, examples, axis: int, fig_no: str = "8
         layout="constrained",
     )
     for (gname, cs), (a1, a2) in zip(groups, axes, strict=True):
-        _demo_lines(a1, refs.time, [p[:, axis] for p in refs.ee_pos])
+        # one legend a row, beside the force panel (the position panel's lines are the same)
+        _demo_lines(a1, refs.time, [p[:, axis] for p in refs.ee_pos], label=False)
         _demo_lines(a2, refs.time, [f[:, axis] for f in refs.force])
         for i, c in enumerate(cs):
             ex = examples[c]
             t = ex.time - ex.time[0]
             kw = {"color": f"C{i % 10}", "ls": _GROUP_STYLES[i % 4], "lw": 1.4}
-            a1.plot(t, ex.ee_pos[:, axis], label=c, **kw)
+            a1.plot(t, ex.ee_pos[:, axis], **kw)
             a2.plot(t, ex.contact_force[:, axis], label=c, **kw)
         a1.set_ylabel(f"end-effector {ax_name} [m]")
         a2.set_ylabel(f"contact force f{ax_name} [N]")
