@@ -227,10 +227,16 @@ def test_figures_have_legends_and_unclipped_titles(n_joints):
         _check_figure(fig)
         # trial numbering as the console's (0-based)
         assert "trial 0" in fig._suptitle.get_text()
-    # condition 4 drawn over 3 with another line style, so that 3 stays visible beneath it
-    lines = {ln.get_label(): ln for ln in figs[2].axes[0].get_lines()}
+    # fig. 8: one row per condition group, the row's legend on its force panel; condition 4
+    # drawn over 3 with another line style and colour, so that 3 stays visible beneath it;
+    # the hold conditions in a row of their own
+    lines = {ln.get_label(): ln for ln in figs[2].axes[1].get_lines()}
     assert lines["4"].get_linestyle() != lines["3"].get_linestyle()
-    assert lines["3-hold"].get_linestyle() not in (lines["3"].get_linestyle(), "-")
+    conds = [c for c in lines if c != "demonstrations"]
+    assert len({lines[c].get_color() for c in conds}) == len(conds)
+    assert "3-hold" not in lines
+    rows = [ax.get_title() for ax in figs[2].axes[::2]]
+    assert rows[:3] == ["the paper's conditions", "condition 1's gain sweep", "under the hold"]
     for fig in figs:
         plt.close(fig)
 
