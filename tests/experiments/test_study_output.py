@@ -235,7 +235,7 @@ def test_figures_have_legends_and_unclipped_titles(n_joints):
     conds = [c for c in lines if c != "demonstrations"]
     assert len({lines[c].get_color() for c in conds}) == len(conds)
     assert "3-hold" not in lines
-    rows = [ax.get_title() for ax in figs[2].axes[::2]]
+    rows = [ax.get_title(loc="left") for ax in figs[2].axes[::2]]
     assert rows[:3] == ["the paper's conditions", "condition 1's gain sweep", "under the hold"]
     for fig in figs:
         plt.close(fig)
