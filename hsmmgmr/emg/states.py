@@ -307,7 +307,14 @@ class TeleImpedanceFSM:
 
     A trigger must hold for ``n_confirm`` consecutive samples before it acts; this rejects
     isolated wrong states (the seed's estimator confuses increasing/decreasing with stable,
-    section IV-B). Transitions:
+    section IV-B). With ``n_confirm_increasing`` set, the seed's own rule (Fig. 10: "when MAPE
+    estimates the static/temporal states as 'activated' and 'increasing', our FSM transits to
+    the 'increasing' state") is a second, faster ``up``: *activated and increasing* for
+    ``n_confirm_increasing`` consecutive samples. It needs two states to agree, so it can
+    confirm sooner than the level trigger; then the temporal state decides *when* the ramp
+    starts (a stream whose temporal state is always stable waits for the full ``n_confirm``),
+    and without it (``None``, the default) the temporal state only vetoes ``up`` and adds to
+    ``down``. Transitions:
 
     - low -> increasing on a confirmed ``up``;
     - increasing -> high when ``r`` reaches 1; increasing -> decreasing on a confirmed
@@ -325,6 +332,9 @@ class TeleImpedanceFSM:
         Duration of a full low -> high (or high -> low) ramp, s.
     n_confirm : int
         Consecutive samples a trigger must hold (1 = no filtering).
+    n_confirm_increasing : int, optional
+        Consecutive *activated + increasing* samples that confirm ``up`` on their own (the
+        seed's rule); None (default): no such path.
 
     Attributes
     ----------
@@ -339,9 +349,11 @@ class TeleImpedanceFSM:
     k_high: float = 1.0
     ramp_time: float = 0.5
     n_confirm: int = 3
+    n_confirm_increasing: int | None = None
     state_: int = field(init=False, default=FSM_LOW)
     ramp_: float = field(init=False, default=0.0)
     _n_up: int = field(init=False, default=0, repr=False)
+    _n_inc: int = field(init=False, default=0, repr=False)
     _n_down: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
@@ -351,6 +363,8 @@ class TeleImpedanceFSM:
         if not np.isfinite(self.ramp_time) or self.ramp_time <= 0:
             raise ValueError(f"ramp_time must be positive (s), got {self.ramp_time!r}")
         int_at_least(self.n_confirm, "n_confirm", 1)
+        if self.n_confirm_increasing is not None:
+            int_at_least(self.n_confirm_increasing, "n_confirm_increasing", 1)
         self.reset()
 
     def reset(self) -> None:
@@ -358,6 +372,7 @@ class TeleImpedanceFSM:
         self.state_ = FSM_LOW
         self.ramp_ = 0.0
         self._n_up = 0
+        self._n_inc = 0
         self._n_down = 0
 
     @property
@@ -373,8 +388,11 @@ class TeleImpedanceFSM:
         up = act and temporal != DECREASING
         down = temporal == DECREASING or (not act and temporal != INCREASING)
         self._n_up = self._n_up + 1 if up else 0
+        self._n_inc = self._n_inc + 1 if act and temporal == INCREASING else 0
         self._n_down = self._n_down + 1 if down else 0
-        up_ok = self._n_up >= self.n_confirm
+        up_ok = self._n_up >= self.n_confirm or (
+            self.n_confirm_increasing is not None and self._n_inc >= self.n_confirm_increasing
+        )
         down_ok = self._n_down >= self.n_confirm
 
         if self.state_ in (FSM_LOW, FSM_DECREASING) and up_ok:
