@@ -1,6 +1,7 @@
-"""experiments.teleimpedance_button: metrics against hand-computed references, bad input, and a
-``--quick`` run in which constant low stiffness fails and the FSM succeeds (Wilson intervals
-apart)."""
+"""experiments.teleimpedance_button: metrics against hand-computed references, bad input, the
+randomised task, the friction creep, the temporal state's effect and a ``--quick`` run whose
+comparative claims (the FSM's filtering and its delay against the plain threshold, constant
+low never pressing) are asserted with paired intervals."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ import numpy as np
 import pytest
 
 from experiments import teleimpedance_button as tb
+from experiments.paired import paired_difference, paired_proportions
 
 MYO = tb.MYO_DIR
+needs_myo = pytest.mark.skipif(not MYO.is_dir(), reason="real Myo data not found")
 
 
 def test_schmitt_and_spurious_changes_count_by_hand() -> None:
@@ -28,6 +31,12 @@ def test_schmitt_and_spurious_changes_count_by_hand() -> None:
     assert tb.spurious_changes(t, k, t_on=4.0, t_off=6.0) == 2
     assert tb.reaction_delay(t, k, 3.9) == pytest.approx(0.11)
     assert tb.reaction_delay(t, np.full_like(t, tb.K_LOW), 3.9) is None
+    # the command falls below the middle at 6.0 s: 0.2 s after a release at 5.8 s
+    assert tb.release_delay(t, k, 5.8) == pytest.approx(0.2)
+    assert tb.release_delay(t, np.full_like(t, tb.K_HIGH), 5.8) is None
+    f = np.where(t < 5.0, 10.0, 30.0)
+    f[(t > 5.5) & (t < 5.55)] = 90.0  # a spike inside the window does not move the median
+    assert tb.static_force(t, f, 5.8) == 30.0
 
 
 def test_joint_stiffness_is_eq23_with_rotation_and_clamp() -> None:
@@ -51,27 +60,115 @@ def test_bad_input_names_it(tmp_path: Path) -> None:
         tb.MyoOperator(tmp_path, ("s",))
 
 
-def test_stiff_button_and_path() -> None:
-    task = tb.estop_task()
-    assert task.trigger_force == 40.0 and task.spring_preload == 10.5
-    # the constant-low press cannot reach the preload, the high one commands 1.5x the trigger
-    assert tb.K_LOW * tb.press_depth() < task.spring_preload
-    assert tb.K_HIGH * tb.press_depth() == pytest.approx(1.5 * task.trigger_force)
-    tk, Q, t_c = tb._path()
-    assert t_c == pytest.approx(tb.HEIGHT / tb.SPEED)
+def test_tasks_are_drawn_from_the_stated_ranges() -> None:
+    nominal = tb.nominal_task_params()
+    # the first version's single task: low stiffness cannot pass the preload, high commands
+    # 1.5x the trigger force
+    assert tb.K_LOW * nominal.press_depth < nominal.spring_preload
+    assert nominal.commanded_force_high == pytest.approx(1.5 * nominal.trigger_force)
+    ps = [tb.task_params(i, 0) for i in range(200)]
+    assert tb.task_params(5, 0) == ps[5] and tb.task_params(5, 1) != ps[5]
+    r = tb.TASK_RANGES
+    for name, key in (("trigger_force", "trigger_force_n"), ("spring_preload", "spring_preload_n"),
+                      ("press_depth", "press_depth_m"), ("speed", "speed_m_per_s")):  # fmt: skip
+        v = np.array([getattr(p, name) for p in ps])
+        lo, hi = r[key]
+        assert v.min() >= lo and v.max() <= hi
+        # uniform: the sample covers the range (200 draws leave < 3 % at either end unused)
+        assert v.min() < lo + 0.03 * (hi - lo) and v.max() > hi - 0.03 * (hi - lo)
+    # commanded force at the high stiffness straddles the needed force across trials
+    ratio = np.array([p.commanded_force_high / p.trigger_force for p in ps])
+    assert ratio.min() < 1.0 < ratio.max()
+    task = tb.estop_task(ps[3], 6.0)
+    assert task.trigger_force == ps[3].trigger_force and task.spring_preload == ps[3].spring_preload
+    plan = tb.operator_plan(3, 0, ps[3])
+    assert plan.t_off >= max(plan.t_on, ps[3].press_end_time) + 1.0
+    assert plan.duration == pytest.approx(plan.t_off + 1.5, abs=1 / tb.EMG_FS)
 
 
-@pytest.mark.skipif(not MYO.is_dir(), reason="real Myo data not found")
-def test_quick_run_low_fails_fsm_succeeds(tmp_path: Path) -> None:
-    res = tb.run_study(tb.Config(trials=4, jobs=2, quick=True, out=tmp_path))
-    c = res["conditions"]
+def test_friction_creep_is_mujocos_soft_friction() -> None:
+    # a late grip on the first version's task: with MuJoCo's soft friction the stuck probe
+    # creeps along the cap (lateral force below mu x normal throughout) and the normal force
+    # rises until the switch closes; with noslip it stays put and so does the force
+    c = tb.creep_check()
+    soft, hard = c["soft_friction"], c["noslip"]
+    assert soft["lateral_over_normal_at_high"] < c["friction_coefficient"]
+    assert soft["probe_slide_mm"] > 3.0 and soft["normal_rise_n"] > 5.0 and soft["success"]
+    assert hard["probe_slide_mm"] < 0.05 and not hard["success"]
+    assert np.ptp(np.asarray(hard["normal_n"])[2:]) < 0.2
+    assert max(hard["normal_n"]) < 40.0  # the static force of 2 cm at 3000 N/m: 33 N
+
+
+@needs_myo
+def test_forcing_the_temporal_state_to_stable_delays_the_fsm() -> None:
+    # commands only (no rollout): the seed's 'activated + increasing' rule starts the ramp
+    # sooner, 'decreasing' ends it sooner; forced to 'stable' both wait for the level
+    delays = {c: [] for c in ("fsm", "fsm_stable", "fsm_vision", "fsm_vision_stable")}
+    releases = {c: [] for c in delays}
     for src in tb.SOURCES:
-        assert c[f"fsm/{src}"]["success_ci95"][0] > c["low"]["success_ci95"][1]
-        assert c[f"fsm/{src}"]["trials"] == 4
-    assert c["high"]["success_rate"] == 1.0
-    for name in ("results.json", "table_conditions.csv", "table_trials.csv", "metrics.png"):
+        for trial in range(8):
+            cmds = tb.operator_commands(src, trial, 0)
+            plan = cmds["plan"]
+            for c in delays:
+                m = tb.command_metrics(cmds[c], plan, cmds["params"].contact_time)
+                delays[c].append(m["reaction_delay_s"])
+                releases[c].append(m["release_delay_s"])
+    for a, b in (("fsm", "fsm_stable"), ("fsm_vision", "fsm_vision_stable")):
+        d = paired_difference(delays[a], delays[b])
+        assert d["n"] >= 14 and d["diff_ci95"][0] > 0.0, d  # stable is later
+        r = paired_difference(releases[a], releases[b])
+        assert r["diff_ci95"][0] > 0.0, r
+
+
+@needs_myo
+def test_quick_run_comparisons(tmp_path: Path) -> None:
+    res = tb.run_study(tb.Config(trials=8, jobs=2, quick=True, out=tmp_path, figures=False))
+    c, p = res["conditions"], res["paired"]
+    assert c["low"]["successes"] == 0 and c["high"]["successes"] > 0
+    # randomised tasks: neither the stiff robot nor the FSM has a fixed outcome
+    for key in ("high", "fsm/myo", "fsm_vision/synth"):
+        assert 0 < c[key]["successes"] < c[key]["trials"] == 8, key
+    for src in tb.SOURCES:
+        # under the seed's estimator noise the FSM removes most stiffness changes the plain
+        # threshold makes, and pays for it with delay (both paired over the same trials)
+        e = p[f"fsm_vision/{src} - threshold_vision/{src}"]
+        assert e["spurious_changes"]["diff_ci95"][1] < -1.0, e["spurious_changes"]
+        assert e["reaction_delay_s"]["diff_ci95"][0] > 0.1, e["reaction_delay_s"]
+        assert e["free_motion_kz_n_per_m"]["mean_diff"] < 0
+        # on the EMG's own states the FSM's delay over the threshold is its confirmation and
+        # half its ramp (about 0.2 s)
+        d = p[f"fsm/{src} - threshold/{src}"]["reaction_delay_s"]
+        assert 0.15 < d["mean_diff"] < 0.3, d
+    assert {t["scenario"] for t in res["per_trial"]} == set(tb.SCENARIOS)
+    # every successful press of the constant high stiffness on a button whose force the static
+    # push does not reach was pressed by the transient at the end of the press
+    for t in res["per_trial"]:
+        if t["condition"] == "high" and t["success"] and t["static_margin_n"] < 0:
+            assert t["success_on_transient"] and t["peak_force_n"] >= t["needed_force_n"] - 1.0
+    names = ("results.json", "table_conditions.csv", "table_trials.csv", "table_paired.csv")
+    for name in names:
         assert (tmp_path / name).is_file()
     data = json.loads((tmp_path / "results.json").read_text())
-    assert {t["scenario"] for t in data["per_trial"]} == set(tb.SCENARIOS)
+    assert data["settings"]["vision_model"]["rate_hz"] == 10.0
+    assert data["settings"]["task_ranges"]["press_depth_m"] == [0.01, 0.04]
     rows = (tmp_path / "table_trials.csv").read_text().splitlines()
-    assert len(rows) == 1 + 4 * (2 + 2 * len(tb.SOURCES))
+    assert len(rows) == 1 + 8 * (2 + 7 * len(tb.SOURCES))
+
+
+def test_paired_proportions_interval() -> None:
+    # Newcombe (1998, paired), example (a): 36 both, 12 only a, 2 only b, 0 neither; method 10
+    # gives 0.0569 to 0.3404 for a - b
+    a = [True] * 48 + [False] * 2
+    b = [True] * 36 + [False] * 12 + [True] * 2
+    r = paired_proportions(b, a)  # b - a of the function = rate(a) - rate(b) here
+    assert r["diff"] == pytest.approx(0.2)
+    np.testing.assert_allclose(r["diff_ci95"], [0.0569, 0.3404], atol=5e-5)
+    # coverage near 95 % on correlated pairs (n = 24, rates 0.7 / 0.5)
+    rng = np.random.default_rng(0)
+    cover = 0
+    for _ in range(1000):
+        z = rng.random(24)
+        xa, xb = z < 0.7, (z + 0.3 * rng.random(24)) % 1.0 < 0.5
+        lo, hi = paired_proportions(xa, xb)["diff_ci95"]
+        cover += lo <= -0.2 <= hi
+    assert 0.92 < cover / 1000 < 0.99
