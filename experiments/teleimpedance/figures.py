@@ -90,13 +90,15 @@ def make_figures(out: Path, res: list, results: dict, cfg) -> list[str]:
 
     names = []
     trial = 3 if cfg.trials > 3 else 0
-    for source in O.SOURCES:
+    for source in cfg.sources:
         n = _timeline(out, res, source, trial, cfg.seed, plt)
         if n:
             names.append(n)
     trials = results["per_trial"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
-    for ax, src in zip(axes, O.SOURCES, strict=True):
+    fig, axes = plt.subplots(1, len(cfg.sources), figsize=(5 * len(cfg.sources), 4.2),
+                             sharey=True, squeeze=False)  # fmt: skip
+    axes = axes[0]
+    for ax, src in zip(axes, cfg.sources, strict=True):
         for c in ("high", "threshold", "fsm", "fsm_vision"):
             ts = [t for t in trials if t["condition"] == c and t["source"] in ("none", src)]
             x = [t["needed_force_n"] for t in ts]

@@ -179,15 +179,29 @@ def joint_stiffness(jacobian: np.ndarray, k_z: float) -> np.ndarray:
     return clamp_stiffness(k, LIMITS)
 
 
+#: The hand points down (world frame), the press's orientation reference.
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+#: How the press below the contact point is commanded (TeleImpedancePolicy ``press``).
+PRESS_MODES = ("cartesian", "joint")
+
+
 class TeleImpedancePolicy:
     """Pre-programmed path plus a z-stiffness timeline (zero-order hold at the EMG rate).
 
     Above the contact point ``q_cmd`` follows the IK path at ``params.speed``. Below it the
-    Cartesian reference keeps going down at that speed to ``params.press_depth``; the reference
-    offset is mapped to the joint command through the current joint stiffness,
-    ``q_cmd = q_c + K_j^-1 J^T f`` with ``f = (0, 0, -k_z (z_c - z_ref))``, so the commanded
-    static force is vertical (as a Cartesian spring would give) and the joint clamp does not
-    tilt it.
+    Cartesian reference ``p_ref`` keeps going down at that speed to ``params.press_depth``
+    below the programmed contact point ``p_c``, and the joint command makes the joint
+    springs exert a Cartesian spring's force:
+
+    - ``press="cartesian"`` (the study): ``q_cmd = q + K_j^-1 J(q)^T f`` with the Cartesian
+      spring at the *measured* pose, ``f = [K_v (p_ref - p); K_ROT log(R_down R^T)]``,
+      ``K_v = diag(K_LOW, K_LOW, k_z)``: at every policy tick the joint springs' torque is
+      exactly ``J^T f`` (no x-z coupling from the diagonal joint stiffness); ``dq_cmd`` is the
+      reference's joint velocity ``J^+ (0, 0, -speed, 0, 0, 0)`` while it moves;
+    - ``press="joint"`` (the first version): ``q_cmd = q_c + K_j^-1 J^T (0, 0, -k_z depth)``
+      at the *programmed* contact posture ``q_c``; the torque is then ``J^T f + K_j (q_c - q)``,
+      whose second term turns the probe's vertical deflection into a lateral force through the
+      diagonal joint stiffness (13-15 N at 34 N normal, docs/teleimpedance.md, "creep").
 
     Parameters
     ----------
@@ -197,9 +211,15 @@ class TeleImpedancePolicy:
         Rate of ``k_z``, Hz.
     params : TaskParams
         The trial's path (speed, depth).
+    press : {"cartesian", "joint"}
     """
 
-    def __init__(self, k_z: np.ndarray, fs: float, params: TaskParams) -> None:
+    def __init__(
+        self, k_z: np.ndarray, fs: float, params: TaskParams, press: str = "cartesian"
+    ) -> None:
+        if press not in PRESS_MODES:
+            raise ValueError(f"press must be one of {PRESS_MODES}, got {press!r}")
+        self.press = press
         self.k_z = np.asarray(k_z, dtype=np.float64)
         self.fs = float(fs)
         s, self.Q = path_geometry()
@@ -209,7 +229,9 @@ class TeleImpedancePolicy:
         self.q_c = self.Q[-1]
         self.t_end = self.t_c + float(params.press_depth) / self.speed
         self.panda = _panda()
+        self.p_c = self.panda.fk(self.q_c)[0]
         self.zero = np.zeros(7)
+        self.v_ref = np.array([0.0, 0.0, -self.speed, 0.0, 0.0, 0.0])
 
     def __call__(self, q, dq, t):
         i = min(int(t * self.fs + 1e-9), self.k_z.size - 1)
@@ -222,26 +244,46 @@ class TeleImpedancePolicy:
             dq_c = (self.Q[j + 1] - self.Q[j]) / (self.tk[j + 1] - self.tk[j])
             return self.Q[j] + a * (self.Q[j + 1] - self.Q[j]), dq_c, k
         depth = self.speed * (min(t, self.t_end) - self.t_c)
-        jv = J[:3].T[:, 2]  # joint torques per newton of vertical force
-        q_cmd = self.q_c - jv * (kz * depth) / k
-        dq_cmd = -jv * (kz * self.speed) / k if t < self.t_end else self.zero
+        moving = t < self.t_end
+        if self.press == "joint":
+            jv = J[:3].T[:, 2]  # joint torques per newton of vertical force
+            q_cmd = self.q_c - jv * (kz * depth) / k
+            dq_cmd = -jv * (kz * self.speed) / k if moving else self.zero
+            return q_cmd, dq_cmd, k
+        import pinocchio as pin
+
+        p, R = self.panda.fk(q)
+        p_ref = self.p_c - np.array([0.0, 0.0, depth])
+        f = np.concatenate(
+            [np.array([K_LOW, K_LOW, kz]) * (p_ref - p), K_ROT * np.asarray(pin.log3(R_DOWN @ R.T))]
+        )
+        q_cmd = np.asarray(q, dtype=np.float64) + (J.T @ f) / k
+        dq_cmd = np.linalg.lstsq(J, self.v_ref, rcond=None)[0] if moving else self.zero
         return q_cmd, dq_cmd, k
 
 
-def run_rollout(params: TaskParams, k_z: np.ndarray, fs: float, duration: float, noslip=True):
+def run_rollout(
+    params: TaskParams,
+    k_z: np.ndarray,
+    fs: float,
+    duration: float,
+    noslip: bool = True,
+    press: str = "cartesian",
+):
     """Simulate one press: the e-stop of ``params`` under the command ``k_z`` (at ``fs``).
 
-    Returns the :class:`~hsmmgmr.robots.rollout.RolloutLog` (logged at ``fs``) and the task.
+    Returns the :class:`~hsmmgmr.robots.rollout.RolloutLog` (logged at 1 kHz, so that the
+    press's force peak is resolved) and the task.
     """
     from hsmmgmr.robots.rollout import rollout
 
     task = estop_task(params, duration)
     log = rollout(
         task,
-        TeleImpedancePolicy(k_z, fs, params),
+        TeleImpedancePolicy(k_z, fs, params, press),
         duration=duration,
         policy_dt=1.0 / fs,
-        log_dt=1.0 / fs,
+        log_dt=1e-3,
         scene=study_scene(task, noslip),
     )
     return log, task

@@ -80,6 +80,14 @@ class Config:
     quick: bool = False
     figures: bool = True
     out: Path = Path("results/teleimpedance")
+    sources: tuple[str, ...] = O.SOURCES  # operator EMG sources to run
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.sources if s not in O.SOURCES]
+        if bad or not self.sources:
+            raise ValueError(
+                f"sources must be a non-empty subset of {O.SOURCES}, got {self.sources}"
+            )
 
 
 def _n_jobs(jobs: int) -> int:
@@ -90,7 +98,7 @@ def build_jobs(cfg: Config) -> list[dict]:
     """One job per trial and observation source (``None``: the constant conditions)."""
     jobs = []
     for i in range(cfg.trials):
-        for s in (None, *O.SOURCES):
+        for s in (None, *cfg.sources):
             jobs.append({"source": s, "trial": i, "seed": cfg.seed, "keep": i == 3 % cfg.trials})
     return jobs
 
@@ -264,9 +272,10 @@ CREEP_HOLD_S = 3.0
 
 def creep_check() -> dict:
     """The nominal task (40 N e-stop, 2 cm, 5 cm/s) pressed by a late grip (the probe stalls on
-    the cap at low stiffness, then the stiffness ramps up while it touches), once with
-    MuJoCo's soft friction (the first version's physics) and once with noslip: normal and
-    lateral contact force and the probe's x every 0.25 s from the ramp's end."""
+    the cap at low stiffness, then the stiffness ramps up while it touches), with the first
+    version's press (``joint``) and the study's (``cartesian``), each with MuJoCo's soft
+    friction (the first version's physics) and with noslip: normal and lateral contact force
+    and the probe's x every 0.25 s from the ramp's end."""
     params = R.nominal_task_params()
     t_c = params.contact_time
     dur = t_c + CREEP_HOLD_S + 0.5
@@ -277,8 +286,13 @@ def creep_check() -> dict:
     t_high = t_c + CREEP_STIFFEN_AFTER_S + C.FSM_RAMP_S
     grid = np.arange(t_high, t_c + CREEP_HOLD_S - 1e-9, 0.25)
     out = {"k_high_from_s": t_high, "k_low_from_s": t_c + CREEP_HOLD_S}
-    for name, noslip in (("soft_friction", False), ("noslip", True)):
-        log, _ = R.run_rollout(params, k_z, O.EMG_FS, dur, noslip=noslip)
+    variants = [
+        (f"{press}_press/{fr}", press, fr == "noslip")
+        for press in ("joint", "cartesian")
+        for fr in ("soft_friction", "noslip")
+    ]
+    for name, press, noslip in variants:
+        log, _ = R.run_rollout(params, k_z, O.EMG_FS, dur, noslip=noslip, press=press)
         idx = np.searchsorted(log.time, grid)
         f = log.contact_force[idx]
         normal, lateral = -f[:, 2], np.linalg.norm(f[:, :2], axis=1)
@@ -311,8 +325,8 @@ def run_study(cfg: Config) -> dict:
     t0 = time.perf_counter()
     jobs = build_jobs(cfg)
     n_jobs = _n_jobs(cfg.jobs)
-    _log(f"[teleimpedance] {cfg.trials} trials x (2 constant + 2 sources x 7 EMG conditions) "
-         f"on {n_jobs} process(es)")  # fmt: skip
+    _log(f"[teleimpedance] {cfg.trials} trials x (2 constant + {len(cfg.sources)} source(s) x 7 "
+         f"EMG conditions) on {n_jobs} process(es)")  # fmt: skip
     res = []
 
     def report(r):
@@ -359,6 +373,7 @@ def run_study(cfg: Config) -> dict:
             "seed": cfg.seed,
             "quick": cfg.quick,
             "jobs": n_jobs,
+            "sources": cfg.sources,
             "task_ranges": R.TASK_RANGES,
             "nominal_task": R.nominal_task_params().asdict(),
             "start_height_m": R.HEIGHT,

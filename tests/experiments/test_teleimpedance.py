@@ -86,17 +86,27 @@ def test_tasks_are_drawn_from_the_stated_ranges() -> None:
     assert plan.duration == pytest.approx(plan.t_off + 1.5, abs=1 / tb.EMG_FS)
 
 
-def test_friction_creep_is_mujocos_soft_friction() -> None:
-    # a late grip on the first version's task: with MuJoCo's soft friction the stuck probe
-    # creeps along the cap (lateral force below mu x normal throughout) and the normal force
-    # rises until the switch closes; with noslip it stays put and so does the force
+def test_friction_creep_is_soft_friction_under_the_joint_press_lateral_force() -> None:
+    # a late grip on the first version's task. First version's press: the diagonal joint
+    # stiffness pulls the stuck probe sideways (lateral force below mu x normal); with MuJoCo's
+    # soft friction it creeps along the cap and the normal force rises until the switch
+    # closes, with noslip it stays put and so does the force. The study's Cartesian press has
+    # no lateral force, so neither creeps
     c = tb.creep_check()
-    soft, hard = c["soft_friction"], c["noslip"]
-    assert soft["lateral_over_normal_at_high"] < c["friction_coefficient"]
+    mu = c["friction_coefficient"]
+    soft, hard = c["joint_press/soft_friction"], c["joint_press/noslip"]
+    assert 0.3 < soft["lateral_over_normal_at_high"] < mu
     assert soft["probe_slide_mm"] > 3.0 and soft["normal_rise_n"] > 5.0 and soft["success"]
     assert hard["probe_slide_mm"] < 0.05 and not hard["success"]
     assert np.ptp(np.asarray(hard["normal_n"])[2:]) < 0.2
-    assert max(hard["normal_n"]) < 40.0  # the static force of 2 cm at 3000 N/m: 33 N
+    for fr in ("soft_friction", "noslip"):
+        cart = c[f"cartesian_press/{fr}"]
+        lateral, normal = np.asarray(cart["lateral_n"]), np.asarray(cart["normal_n"])
+        assert np.all(lateral[1:] < 0.01 * normal[1:]), fr  # after the ramp's own transient
+        assert cart["probe_slide_mm"] < 0.1 and np.ptp(normal[2:]) < 0.2
+    # the Cartesian spring's static push: 3000 N/m over the reference's 2 cm less the probe's
+    # own travel (cap and contact) is more than the joint press's stuck 33 N
+    assert max(c["cartesian_press/noslip"]["normal_n"]) > max(hard["normal_n"]) + 2.0
 
 
 @needs_myo
@@ -120,39 +130,86 @@ def test_forcing_the_temporal_state_to_stable_delays_the_fsm() -> None:
         assert r["diff_ci95"][0] > 0.0, r
 
 
-@needs_myo
-def test_quick_run_comparisons(tmp_path: Path) -> None:
-    res = tb.run_study(tb.Config(trials=8, jobs=2, quick=True, out=tmp_path, figures=False))
-    c, p = res["conditions"], res["paired"]
-    assert c["low"]["successes"] == 0 and c["high"]["successes"] > 0
-    # randomised tasks: neither the stiff robot nor the FSM has a fixed outcome
-    for key in ("high", "fsm/myo", "fsm_vision/synth"):
-        assert 0 < c[key]["successes"] < c[key]["trials"] == 8, key
+def _command_metrics(trials: int) -> dict:
+    """Command metrics (no rollout) of every EMG condition, per source, on ``trials`` trials."""
+    out: dict = {}
     for src in tb.SOURCES:
-        # under the seed's estimator noise the FSM removes most stiffness changes the plain
-        # threshold makes, and pays for it with delay (both paired over the same trials)
-        e = p[f"fsm_vision/{src} - threshold_vision/{src}"]
-        assert e["spurious_changes"]["diff_ci95"][1] < -1.0, e["spurious_changes"]
-        assert e["reaction_delay_s"]["diff_ci95"][0] > 0.1, e["reaction_delay_s"]
-        assert e["free_motion_kz_n_per_m"]["mean_diff"] < 0
+        for trial in range(trials):
+            cmds = tb.operator_commands(src, trial, 0)
+            for c in tb.CONDITIONS:
+                if c in tb.CONSTANT:
+                    continue
+                m = tb.command_metrics(cmds[c], cmds["plan"], cmds["params"].contact_time)
+                out.setdefault((c, src), []).append(m)
+    return out
+
+
+@needs_myo
+def test_fsm_filters_the_estimators_noise_and_pays_with_delay() -> None:
+    # under the seed's estimator noise the FSM removes most stiffness changes the plain
+    # threshold makes, and pays for it with delay (paired over the same 16 trials)
+    m = _command_metrics(16)
+
+    def pair(a, b, key, src):
+        return paired_difference([x[key] for x in m[(a, src)]], [x[key] for x in m[(b, src)]])
+
+    for src in tb.SOURCES:
+        e = pair("threshold_vision", "fsm_vision", "spurious_changes", src)
+        assert e["diff_ci95"][1] < -2.0, e
+        e = pair("threshold_vision", "fsm_vision", "reaction_delay_s", src)
+        assert e["diff_ci95"][0] > 0.1, e
+        e = pair("threshold_vision", "fsm_vision", "free_motion_kz_n_per_m", src)
+        assert e["mean_diff"] < 0, e
         # on the EMG's own states the FSM's delay over the threshold is its confirmation and
-        # half its ramp (about 0.2 s)
-        d = p[f"fsm/{src} - threshold/{src}"]["reaction_delay_s"]
+        # about half its ramp (0.1 + 0.15 s less the threshold's own crossing)
+        d = pair("threshold", "fsm", "reaction_delay_s", src)
         assert 0.15 < d["mean_diff"] < 0.3, d
+
+
+@needs_myo
+def test_randomised_tasks_leave_no_outcome_fixed() -> None:
+    # constant high stiffness on the first 8 trials' buttons: some pressed, some not, and the
+    # static push alone decides only part of them (the rest by the press's force peak)
+    rows = []
+    for trial in range(8):
+        params = tb.task_params(trial, 0)
+        plan = tb.operator_plan(trial, 0, params)
+        k = np.full(plan.n_samples, tb.K_HIGH)
+        log, _ = tb.run_rollout(params, k, tb.EMG_FS, plan.duration)
+        rows.append(tb.trial_metrics(log, k, plan, params, uses_emg=False))
+    ok = [r["success"] for r in rows]
+    assert 0 < sum(ok) < len(ok)
+    for r in rows:
+        # a static push above the needed force presses; one well below it does not unless
+        # the press's peak reaches the force
+        if r["static_margin_n"] > 1.0:
+            assert r["success"]
+        if r["success"] and r["static_margin_n"] < 0:
+            assert r["success_on_transient"] and r["peak_force_n"] >= r["needed_force_n"] - 1.0
+        if r["peak_margin_n"] < -1.0:
+            assert not r["success"]
+
+
+@needs_myo
+def test_quick_run_writes_the_study(tmp_path: Path) -> None:
+    cfg = tb.Config(trials=4, jobs=1, quick=True, out=tmp_path, sources=("myo",))
+    res = tb.run_study(cfg)
+    c, p = res["conditions"], res["paired"]
+    assert c["low"]["successes"] == 0 and c["low"]["trials"] == 4
+    assert "fsm_vision/myo - threshold_vision/myo" in p and "fsm/synth" not in c
+    assert p["fsm/myo - fsm_stable/myo"]["reaction_delay_s"]["mean_diff"] < 0
     assert {t["scenario"] for t in res["per_trial"]} == set(tb.SCENARIOS)
-    # every successful press of the constant high stiffness on a button whose force the static
-    # push does not reach was pressed by the transient at the end of the press
-    for t in res["per_trial"]:
-        if t["condition"] == "high" and t["success"] and t["static_margin_n"] < 0:
-            assert t["success_on_transient"] and t["peak_force_n"] >= t["needed_force_n"] - 1.0
-    names = ("results.json", "table_conditions.csv", "table_trials.csv", "table_paired.csv")
+    names = ("results.json", "table_conditions.csv", "table_trials.csv", "table_paired.csv",
+             "fig10_timeline_myo.png", "force_margin.png", "metrics.png")  # fmt: skip
     for name in names:
-        assert (tmp_path / name).is_file()
+        assert (tmp_path / name).is_file(), name
+    assert "figures_error" not in res
     data = json.loads((tmp_path / "results.json").read_text())
     assert data["settings"]["vision_model"]["rate_hz"] == 10.0
     assert data["settings"]["task_ranges"]["press_depth_m"] == [0.01, 0.04]
+    assert set(data["estimator_check"]) == {"myo", "seed"}
     rows = (tmp_path / "table_trials.csv").read_text().splitlines()
-    assert len(rows) == 1 + 8 * (2 + 7 * len(tb.SOURCES))
+    assert len(rows) == 1 + 4 * (2 + 7)
 
 
 def test_paired_proportions_interval() -> None:
