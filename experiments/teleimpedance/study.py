@@ -74,7 +74,7 @@ def _log(msg: str) -> None:
 
 @dataclass
 class Config:
-    trials: int = 24
+    trials: int = 48
     seed: int = 0
     jobs: int = 1  # worker processes; 0: one per CPU core
     quick: bool = False

@@ -10,11 +10,13 @@ resampled data points and ~10 training epochs using Levenberg-Marquardt optimiza
   :func:`mlp_residuals`, :func:`mlp_jacobian` (analytic, by back-propagation) and
   :func:`mlp_loss` (mean squared error, MATLAB's ``mse`` performance function); hidden layers
   tanh, output layer linear (MATLAB's ``purelin`` default for fitting networks);
+- :func:`trainlm`: Levenberg-Marquardt as MATLAB's ``trainlm`` (the seed's optimiser) on
+  the normal equations;
 - :class:`MLPDecoder`: a thin seeded class that draws ``n_points`` rows at random from the
   training set, scales inputs and targets to ``[-1, 1]`` per column with the training range
-  (MATLAB's default ``mapminmax`` processing) and minimises the residuals with MINPACK's
-  Levenberg-Marquardt (``scipy.optimize.least_squares(method="lm")``) with the analytic
-  Jacobian;
+  (MATLAB's default ``mapminmax`` processing) and minimises the residuals with the analytic
+  Jacobian by :func:`trainlm` (``solver="trainlm"``, the default) or by MINPACK's
+  Levenberg-Marquardt (``solver="minpack"``, ``scipy.optimize.least_squares(method="lm")``);
 - :class:`LinearDecoder`: ridge regression ``Y ~ X W + b`` (the baseline), same ``fit`` /
   ``predict`` interface.
 

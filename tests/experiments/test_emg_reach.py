@@ -1,4 +1,6 @@
-"""The seed-003 reach study: features, user model, input checks and a --quick run."""
+"""The seed-003 reach study: features, user model, input checks, the grasp-threshold rule and
+the offline scores against brute force and closed forms, the decoders' offline claims beside
+the trivial baselines, and a --quick run."""
 
 import csv
 import json
@@ -106,12 +108,91 @@ def test_training_plan_cues_every_signed_axis_equally():
     assert np.sum(plan["grasp"]) * plan["dt"] == pytest.approx(12 * 1.0)
 
 
+def _brute_f1(y, s, c):
+    called = s > c
+    tp = np.sum(y & called)
+    return 2 * tp / (called.sum() + y.sum())
+
+
+def test_f1_threshold_is_the_best_cut():
+    rng = np.random.default_rng(0)
+    y = rng.random(400) < 0.15
+    s = np.round(0.3 * y + rng.normal(0, 0.2, 400), 2)  # rounded: ties between scores
+    thr, f1 = er.f1_threshold(y, s)
+    cands = np.r_[np.unique(s) - 1e-6, np.unique(s).max() + 1]
+    best = max(_brute_f1(y, s, c) for c in cands)
+    assert f1 == pytest.approx(best) and _brute_f1(y, s, thr) == pytest.approx(best)
+    # the threshold lies strictly between the lowest score called and the next one below
+    assert not np.any((s > thr - 1e-12) & (s < thr + 1e-12))
+    with pytest.raises(ValueError, match="no positive"):
+        er.f1_threshold(np.zeros(5, bool), np.arange(5.0))
+
+
+def test_trivial_baselines_closed_forms():
+    rng = np.random.default_rng(1)
+    Y = np.column_stack([rng.normal(0, 0.1, (2000, 3)), rng.random(2000) < 0.2])
+    Ytr = np.column_stack([rng.normal(0.01, 0.1, (3000, 3)), rng.random(3000) < 0.1])
+    b = er.trivial_baselines(Y, Ytr)
+    q, p = Y[:, 3].mean(), Ytr[:, 3].mean()
+    assert b["grasp_prevalence"] == pytest.approx(q)
+    assert b["always_no_grasp"]["grasp_accuracy"] == pytest.approx(1 - q)
+    assert b["always_no_grasp"]["grasp_f1"] == 0.0
+    # the chance grasp's closed forms against a Monte Carlo of random calls
+    sims = [er.grasp_scores(Y[:, 3] > 0.5, rng.random(2000) < p) for _ in range(300)]
+    for key in ("accuracy", "precision", "recall", "balanced_accuracy"):
+        mc = np.mean([x[key] for x in sims])
+        assert b["chance"][f"grasp_{key}"] == pytest.approx(mc, abs=0.01), key
+    # predicting the training mean velocity explains nothing (R^2 <= 0 about its own mean)
+    assert max(b["chance"]["r2_velocity"]) <= 0.0
+    assert er.roc_auc([0, 0, 1, 1], [0.1, 0.4, 0.35, 0.8]) == pytest.approx(0.75)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return er.train(er.ReachConfig())
+
+
+def test_thresholds_follow_the_rule_on_the_training_block(trained):
+    tr = trained
+    skip = int(0.5 * er.FS_EMG)
+    X, Y = tr["X"][skip:], tr["Y"][skip:]
+    for name in ("nn", "linear"):
+        thr, _ = er.f1_threshold(Y[:, 3] > 0.5, tr["decoders"][name].predict(X)[:, 3])
+        assert tr["thresholds"][name] == pytest.approx(thr)
+        # the grasp label is 14 % positive: the best cut is well below the labels' 0.5
+        assert 0.15 < thr < 0.45, (name, thr)
+    assert tr["train_grasp_prevalence"] == pytest.approx(0.144, abs=0.005)
+
+
+def test_decoders_beat_the_trivial_and_shuffled_baselines_offline(trained):
+    off, base = trained["offline"], trained["offline_baselines"]
+    for sess in ("nominal", "drift"):
+        shuf, b = off[f"nn_shuffled/{sess}"], base[sess]
+        # the control learned nothing: R^2 <= 0, AUC at chance
+        assert shuf["r2_velocity_mean"] < 0.01 and abs(shuf["grasp_auc"] - 0.5) < 0.05
+        for name in ("nn", "linear"):
+            o = off[f"{name}/{sess}"]
+            assert o["r2_velocity_mean"] > 0.1
+            assert o["grasp_auc"] > 0.75
+            assert o["grasp_f1"] > max(shuf["grasp_f1"], b["chance"]["grasp_f1"]) + 0.2
+            # accuracy is a poor measure here: within 0.05 of never grasping
+            assert 0 < o["grasp_accuracy"] - b["always_no_grasp"]["grasp_accuracy"] < 0.05
+
+
 def test_quick_run_reaches_a_target_with_finite_statistics(tmp_path):
     res = er.run_study(er.quick_config(jobs=1), tmp_path)
     with open(tmp_path / "results.json") as fh:
         saved = json.load(fh)  # allow_nan=False when written: no NaN or inf inside
     assert saved["conditions"].keys() == res["conditions"].keys()
+    assert "nn_shuffled/nominal" in saved["conditions"]
     assert any(t["success"] for t in saved["tasks"])
+    th = saved["grasp_thresholds"]
+    assert th["rule"] == "train_f1"
+    for t in saved["tasks"]:
+        assert t["threshold"] == th[t["decoder"]]
+        if t["decoder"] == "nn_shuffled":
+            assert not t["success"]
+    assert set(saved["offline"]["baselines"]["nominal"]) >= {"always_no_grasp", "chance"}
     for c in saved["conditions"].values():
         assert 0.0 <= c["success_rate"] <= 1.0
         assert c["success_ci95"][0] <= c["success_rate"] <= c["success_ci95"][1]
@@ -126,3 +207,5 @@ def test_quick_run_reaches_a_target_with_finite_statistics(tmp_path):
     for name in saved.get("figures", []):
         assert (tmp_path / name).stat().st_size > 0
     assert "figures_error" not in saved
+    with pytest.raises(ValueError, match="threshold_rule"):
+        er.ReachConfig(threshold_rule="median")

@@ -148,3 +148,15 @@ def test_bad_training_input():
         MLPDecoder(n_points=None).fit(np.zeros((10, 2)), np.zeros((10, 1)))
     with pytest.raises(ValueError, match="solver"):
         MLPDecoder(solver="adam")
+
+
+def test_default_solver_is_trainlm():
+    # the module docstring's claim: MLPDecoder trains with trainlm unless told otherwise
+    sizes, _, X, Y = _teacher(0.05, n=120)
+    kw = {"n_points": None, "epochs": 5, "seed": 0}
+    default = MLPDecoder(sizes[1:-1], **kw).fit(X, Y)
+    assert default.solver == "trainlm" and default.loss_history_ is not None
+    lm = MLPDecoder(sizes[1:-1], solver="trainlm", **kw).fit(X, Y)
+    np.testing.assert_array_equal(default.theta_, lm.theta_)
+    mp = MLPDecoder(sizes[1:-1], solver="minpack", **kw).fit(X, Y)
+    assert mp.loss_history_ is None and not np.array_equal(default.theta_, mp.theta_)
