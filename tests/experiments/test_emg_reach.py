@@ -209,3 +209,22 @@ def test_quick_run_reaches_a_target_with_finite_statistics(tmp_path):
     assert "figures_error" not in saved
     with pytest.raises(ValueError, match="threshold_rule"):
         er.ReachConfig(threshold_rule="median")
+
+
+def check_full_study_claims(res):
+    """The claims docs/emg_reach.md makes from the full study (30 targets per condition)."""
+    p, c = res["paired_time_tests"], res["conditions"]
+    for s in ("nominal", "drift"):
+        lo, hi = p[f"linear/{s} - nn/{s}"]["diff_ci95"]
+        assert lo < 0 < hi, s  # under the F1 rule neither decoder is faster
+        assert c[f"nn/{s}"]["success_rate"] >= 0.9 and c[f"linear/{s}"]["success_rate"] >= 0.9
+    assert p["nn/drift - nn/nominal"]["diff_ci95"][0] > 0
+    assert p["linear/drift - linear/nominal"]["wilcoxon_p"] < 0.01
+    ctrl = c["nn_shuffled/nominal"]
+    assert ctrl["successes"] == 0 and ctrl["reached"] == 0
+    assert p["nn_shuffled/nominal - nn/nominal"]["success"]["diff_ci95"][1] < -0.5
+
+
+@pytest.mark.slow
+def test_full_study_claims(tmp_path):
+    check_full_study_claims(er.run_study(er.ReachConfig(jobs=2, figures=False), tmp_path))

@@ -229,3 +229,36 @@ def test_paired_proportions_interval() -> None:
         lo, hi = paired_proportions(xa, xb)["diff_ci95"]
         cover += lo <= -0.2 <= hi
     assert 0.92 < cover / 1000 < 0.99
+
+
+def check_full_study_claims(res: dict) -> None:
+    """The claims docs/teleimpedance.md makes from the full study (48 trials per source)."""
+    c, p = res["conditions"], res["paired"]
+    assert c["low"]["successes"] == 0
+    assert 0.6 < c["high"]["success_rate"] < 0.95 and c["high"]["successes_on_transient"] > 0
+    assert 0.6 < res["static_over_commanded_high"]["mean"] < 0.75
+    for src in tb.SOURCES:
+        for a, b in (("threshold_vision", "fsm_vision"), ("threshold", "fsm")):
+            e = p[f"{b}/{src} - {a}/{src}"]
+            lo, hi = e["success"]["diff_ci95"]
+            assert lo < 0 < hi, (a, b, src)  # pressing: no difference either way
+            assert 0.15 < e["reaction_delay_s"]["mean_diff"] < 0.3
+            assert e["free_motion_kz_n_per_m"]["diff_ci95"][1] < 0
+        e = p[f"fsm_vision/{src} - threshold_vision/{src}"]
+        assert e["spurious_changes"]["diff_ci95"][1] < -4.0
+        assert e["free_motion_kz_n_per_m"]["diff_ci95"][1] < -150.0
+        peak = {k: c[f"{k}/{src}"]["peak_force_n"]["mean"] for k in ("threshold", "fsm")}
+        peak_v = {k: c[f"{k}_vision/{src}"]["peak_force_n"]["mean"] for k in ("threshold", "fsm")}
+        assert peak_v["threshold"] > 1.5 * peak_v["fsm"] and peak["threshold"] < 1.2 * peak["fsm"]
+        # the temporal state: earlier onset and release through the estimator, pressing alike
+        t = p[f"fsm_vision/{src} - fsm_vision_stable/{src}"]
+        assert t["reaction_delay_s"]["diff_ci95"][1] < -0.03
+        assert t["release_delay_s"]["diff_ci95"][1] < -0.03
+        assert t["spurious_changes"]["mean_diff"] > 0
+        assert t["success"]["a_only"] == t["success"]["b_only"] == 0
+
+
+@pytest.mark.slow
+@needs_myo
+def test_full_study_claims(tmp_path: Path) -> None:
+    check_full_study_claims(tb.run_study(tb.Config(jobs=2, out=tmp_path, figures=False)))
