@@ -18,7 +18,7 @@ from hsmmgmr.models.decoder import MLPDecoder
 
 
 def main() -> None:
-    cfg = er.ReachConfig(decoders=("linear",), sessions=("nominal",))
+    cfg = er.ReachConfig(decoders=("linear",), sessions=("nominal",), controls=())
     tic = time.perf_counter()
     tr = er.train(cfg)
     print(f"training phase (recording, features, ridge): {time.perf_counter() - tic:.1f} s")
@@ -34,6 +34,7 @@ def main() -> None:
     state = {
         "cfg": cfg,
         "decoders": tr["decoders"],
+        "thresholds": tr["thresholds"],
         "patterns": tr["patterns"],
         "units_seed": tr["units_seed"],
         "norm_mean": tr["norm_mean"],
