@@ -372,22 +372,9 @@ class ImpedancePolicy:
             self._dq_cmd = np.zeros(J)
             self._next_step = t
         else:
-            if t < self._t_last:
-                raise ValueError(
-                    f"t went backwards ({t!r} s < {self._t_last!r} s of the previous call): t must "
-                    "be non-decreasing; call reset() to start a new reproduction"
-                )
             # Filter steps due at this call, in O(1): as many as the loop below would run.
             # Checked before any state changes, so that a refused call changes nothing.
-            due = math.floor((t + tol - self._next_step) / dt) + 1
-            ended = (self.horizon is not None and t > self.horizon) or self.ended_at_ is not None
-            if due > self.MAX_CATCH_UP_STEPS and not (ended and self._k is not None):
-                raise ValueError(
-                    f"t jumped to {t!r} s, {due} filter steps of dt={dt:g} s after the last one; "
-                    f"the policy catches up at most {self.MAX_CATCH_UP_STEPS} steps "
-                    f"({self.MAX_CATCH_UP_STEPS * dt:g} s) per call: call it at least that "
-                    "often, or reset() to start a new reproduction"
-                )
+            due = self._check_jump(t, dt)
             # Integrate the reference with the command that was active since the last call.
             self._q_cmd = self._q_cmd + self._dq_cmd * (t - self._t_last)
             if self._e_max is not None:
@@ -460,10 +447,10 @@ class ImpedancePolicy:
                 self._dq_cmd = np.where(at_lo | at_hi, 0.0, self._dq_cmd)
         return self._q_cmd.copy(), self._dq_cmd.copy(), self._k.copy()
 
-    def _check_jump(self, t: float, dt: float) -> None:
-        """The lqt path's refusals of :meth:`__call__` (the same messages): ``t`` earlier than
-        the previous call's, or more than :attr:`MAX_CATCH_UP_STEPS` steps after it while the
-        motion has not ended."""
+    def _check_jump(self, t: float, dt: float) -> int:
+        """The filter steps due at a call at ``t`` (O(1)); refused (ValueError) when ``t`` is
+        earlier than the previous call's, or more than :attr:`MAX_CATCH_UP_STEPS` steps after
+        it while the motion has not ended. Both reproductions' checks."""
         if t < self._t_last:
             raise ValueError(
                 f"t went backwards ({t!r} s < {self._t_last!r} s of the previous call): t must "
@@ -478,6 +465,7 @@ class ImpedancePolicy:
                 f"({self.MAX_CATCH_UP_STEPS * dt:g} s) per call: call it at least that "
                 "often, or reset() to start a new reproduction"
             )
+        return due
 
     def _call_lqt(self, q: np.ndarray, t: float):
         """The ``"lqt"`` reproduction: every ``dt_`` the tracker filters the measured ``q``
