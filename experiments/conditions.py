@@ -39,7 +39,6 @@ import dataclasses
 import math
 import os
 import pickle
-import signal
 import sys
 import time
 import warnings
@@ -140,7 +139,14 @@ class StudyConfig:
     quick: bool = False
     figures: bool = True
     reference: str = "auto"  # what the velocity model learns (Skill.fit)
-    jobs: int = 1  # worker processes for the rollouts; 0: one per CPU core
+    jobs: int = 1  # workers for the rollouts and trainings; 0: one per CPU core
+    executor: str = "process"  # experiments.executor.ENGINES
+    address: str | None = None  # --executor ray: the running cluster to join
+    # model settings a sweep varies (defaults: the paper's, as before these existed)
+    var_floor: object = "auto"  # the HSMMs' variance floor (Skill's var_floor)
+    reg_covar: float = 1e-2  # Skill's covariance regularisation
+    reproduction: str = "gmr"  # eq. 20 for the HSMM conditions ("lqt": the tracker); -lqt stay
+    k_max_scale: float = 1.0  # eq. 10's upper stiffness limits (and "high") times this
     extra: dict = field(default_factory=dict)
 
     @property
@@ -362,20 +368,14 @@ def demo_statistics(refs: DemoRefs, joint: int) -> dict:
 
 
 # ----------------------------------------------------------------------- the trial workers
+#: Per-process caches of the rollouts (the Panda model, one scene per task), and the seeds'
+#: states of a run in this process (:func:`_init_worker`).
 _WORKER: dict = {}
 
 
 def _init_worker(blob: bytes) -> None:
     _WORKER.clear()
     _WORKER.update(pickle.loads(blob))
-
-
-def _init_pool_worker(blob: bytes) -> None:
-    """:func:`_init_worker` in a pool process, which leaves Ctrl-C to the parent: a terminal
-    sends SIGINT to the whole process group, and a worker interrupted while it waits for work
-    dies with a traceback of its own (one per worker) and breaks the pool."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _init_worker(blob)
 
 
 class StudyInterrupted(Exception):
@@ -411,13 +411,17 @@ def _scaled(policy, gain: float):
     return pol
 
 
-def _run_job(job: dict) -> dict:
-    """One rollout of one condition in one trial (runs in a worker process)."""
+def _run_job(job: dict, states: dict | None = None) -> dict:
+    """One rollout of one condition in one trial (runs on a worker of the executor).
+
+    ``states``: the seeds' worker states (policies, references, ...) by the job's ``"state"``
+    key, shared once per worker (:meth:`experiments.executor.Executor.share`); None: the
+    states :func:`_init_worker` installed in this process."""
     from hsmmgmr.robots.perturbation import HoldPerturbation
     from hsmmgmr.robots.rollout import rollout
     from hsmmgmr.robots.scenes import make_scene
 
-    w = _WORKER[job["state"]]
+    w = (_WORKER if states is None else states)[job["state"]]
     pol = w["policies"][job["policy"]]
     if hasattr(pol, "reset"):
         pol.reset()
@@ -520,8 +524,9 @@ def _policies(cfg: StudyConfig, skill, demos, ks, preset):
             k_high=np.asarray(preset.k_max),
             seed=cfg.seed,
             horizon=horizon,
-            # the paper's conditions keep eq. 20 whatever the skill's default is
-            reproduction="lqt" if variant == "lqt" else "gmr",
+            # the paper's conditions keep eq. 20 whatever the skill's default is (a sweep's
+            # `reproduction` setting changes it; the -lqt conditions always track)
+            reproduction="lqt" if variant == "lqt" else cfg.reproduction,
         )
     for m in range(len(demos)):
         # the measured path of demo m, time-indexed, under libfranka's stiffness
@@ -579,77 +584,60 @@ def _jobs_for_seed(cfg: StudyConfig, seed: int, task0, n_demos: int, q0s: dict) 
     return jobs
 
 
-def _run_jobs(jobs: list[dict], states: dict, n_jobs: int, t_start: float) -> list:
-    """Run the rollouts, in ``n_jobs`` spawned worker processes (1: in this process).
+def report_rollout(r: dict, done: int, total: int, t_start: float) -> None:
+    """The progress line of a finished rollout."""
+    st = r["stats"]
+    # trial indices as in results.json, the CSV tables and the figures (0-based)
+    _log(
+        f"[{r['tag']}] trial {st['trial']:>2} {r['condition']:>8}: "
+        f"{'success' if st['success'] else 'FAIL   '} peak F {st['peak_force_n']:6.2f} N "
+        f"({done}/{total}, {time.perf_counter() - t_start:5.1f} s)"
+    )
+
+
+def _run_jobs(jobs: list[dict], states: dict, n_jobs, t_start: float) -> list:
+    """Run the rollouts on an executor (``n_jobs``: one, or a worker count for the process
+    pool; 1: in this process) and return their results in job order.
 
     ``states``: each seed's worker state (policies, references, ...) by the jobs' ``"state"``
-    key. Returns the results in job order. On Ctrl-C the pending rollouts are cancelled, the
-    running ones finish (a second Ctrl-C stops waiting for them), the workers are shut down
-    and :class:`StudyInterrupted` carries the finished rollouts.
+    key. On Ctrl-C the pending rollouts are cancelled, the running ones finish (a second
+    Ctrl-C stops waiting for them) and :class:`StudyInterrupted` carries the finished
+    rollouts, in job order.
     """
-    blob = pickle.dumps(states)
-    out = []
+    from experiments.executor import make_executor
 
-    def report(r, done):
-        st = r["stats"]
-        tag = r["tag"]
-        # trial indices as in results.json, the CSV tables and the figures (0-based)
-        _log(
-            f"[{tag}] trial {st['trial']:>2} {r['condition']:>8}: "
-            f"{'success' if st['success'] else 'FAIL   '} peak F {st['peak_force_n']:6.2f} N "
-            f"({done}/{len(jobs)}, {time.perf_counter() - t_start:5.1f} s)"
-        )
-
-    if n_jobs <= 1:
-        _init_worker(blob)
-        try:
-            for j in jobs:
-                out.append(_run_job(j))
-                report(out[-1], len(out))
-        except KeyboardInterrupt:
-            raise StudyInterrupted(out) from None
-        return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    ctx = mp.get_context("spawn")  # JAX is multithreaded: never fork it
-    ex = ProcessPoolExecutor(
-        n_jobs, mp_context=ctx, initializer=_init_pool_worker, initargs=(blob,)
-    )
-    futures = []
-    # The workers start with the first submit. A spawned child that receives SIGINT before its
-    # initializer ran (still unpickling its start-up data) dies with a traceback of its own; a
-    # signal ignored at exec stays ignored in the new interpreter, so the workers are started
-    # with SIGINT ignored and the parent's handler is restored at once.
-    parent_handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ex = make_executor("process", n_jobs) if isinstance(n_jobs, int) else n_jobs
     try:
-        futures = [ex.submit(_run_job, j) for j in jobs]
+        shared = ex.share(states)
+        tasks = [ex.submit(_run_job, j, shared=shared) for j in jobs]
+        out = []
+        try:
+            for t in tasks:
+                while not t.done():
+                    ex.wait([t])
+                out.append(t.result())
+                report_rollout(out[-1], len(out), len(jobs), t_start)
+        except KeyboardInterrupt:
+            _log(
+                "interrupted: pending rollouts cancelled, waiting for the running ones "
+                "(Ctrl-C again to stop waiting)"
+            )
+            try:
+                ex.stop(wait=True)
+            except KeyboardInterrupt:
+                ex.stop(wait=False)
+            finished = [
+                t.result()
+                for t in tasks[len(out) :]
+                if t.done() and not t.cancelled() and t.exception() is None
+            ]
+            raise StudyInterrupted(out + finished) from None
+        except BaseException:
+            ex.stop(wait=False)  # a failed rollout: stop the others
+            raise
     finally:
-        signal.signal(signal.SIGINT, parent_handler)
-    try:
-        for f in futures:
-            out.append(f.result())
-            report(out[-1], len(out))
-    except KeyboardInterrupt:
-        pending = sum(f.cancel() for f in futures)
-        _log(
-            f"interrupted: {pending} pending rollouts cancelled, waiting for the running "
-            "ones (Ctrl-C again to stop waiting)"
-        )
-        try:
-            ex.shutdown(wait=True, cancel_futures=True)
-        except KeyboardInterrupt:
-            ex.shutdown(wait=False, cancel_futures=True)
-        finished = [
-            f.result()
-            for f in futures[len(out) :]
-            if f.done() and not f.cancelled() and f.exception() is None
-        ]
-        raise StudyInterrupted(out + finished) from None
-    except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)  # a failed rollout: stop the others
-        raise
-    ex.shutdown(wait=True)
+        if ex is not n_jobs:
+            ex.close()
     return out
 
 
@@ -659,10 +647,20 @@ def _n_jobs(cfg: StudyConfig) -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def study_preset(cfg: StudyConfig):
+    """The task's stiffness limits of eq. 10 (:data:`hsmmgmr.emg.stiffness.PRESETS`), K_max
+    times ``cfg.k_max_scale`` (1: the preset itself)."""
+    from hsmmgmr.emg.stiffness import PRESETS
+
+    preset = PRESETS[cfg.task]
+    if cfg.k_max_scale == 1.0:
+        return preset
+    return dataclasses.replace(preset, k_max=cfg.k_max_scale * np.asarray(preset.k_max))
+
+
 def prepare_seed(cfg: StudyConfig, seed: int, out: Path) -> dict:
     """Everything of one seed before its rollouts: demonstrations, stiffness, training, the
     policies and the rollout jobs (picklable: a worker process can run it)."""
-    from hsmmgmr.emg.stiffness import PRESETS
     from hsmmgmr.robots.model import panda_model
     from hsmmgmr.robots.panda import Panda
     from hsmmgmr.robots.teacher import record_demonstrations
@@ -680,9 +678,10 @@ def prepare_seed(cfg: StudyConfig, seed: int, out: Path) -> dict:
     _log(f"[{tag}] stiffness from sEMG (calibration: {demo_dir}/calibration_*.csv)")
     tic = time.perf_counter()
     panda = Panda()
+    preset = study_preset(cfg)
     ks, calibration = stiffness_from_emg(
         demos,
-        preset=cfg.task,
+        preset=preset,
         calibration_rest=demo_dir / "calibration_rest.csv",
         calibration_mvc=demo_dir / "calibration_mvc.csv",
         jacobian=panda.jacobian,
@@ -704,6 +703,8 @@ def prepare_seed(cfg: StudyConfig, seed: int, out: Path) -> dict:
         n_states_stiffness=cfg.states_stiffness,
         n_iter=cfg.n_iter,
         seed=seed,
+        var_floor=cfg.var_floor,
+        reg_covar=cfg.reg_covar,
     ).fit(
         demos,
         stiffness=ks,
@@ -715,7 +716,6 @@ def prepare_seed(cfg: StudyConfig, seed: int, out: Path) -> dict:
     skill.save(demo_dir.parent / "skill.npz")
     timings["training_s"] = time.perf_counter() - tic
 
-    preset = PRESETS[cfg.task]
     pols, q0s, _, _ = _policies(cfg, skill, demos, ks, preset)
     refs = demo_references(demos, ks, panda, skill.windows_)
     axis, joint = task_axis(cfg.task), paper_joint(cfg.task)
@@ -801,46 +801,22 @@ def run_seed(cfg: StudyConfig, seed: int, out: Path, t_start: float) -> dict:
     return finish_seed(prep, results, interrupted, time.perf_counter() - tic)
 
 
-def run_seeds_parallel(cfg: StudyConfig, out: Path, t_start: float) -> list[dict]:
-    """Every seed with ``n_jobs`` >= 2 processes: the seeds' preparations (recording and
-    training) run side by side in worker processes, then all their rollouts share one pool.
-    The numbers are those of :func:`run_seed` one seed after the other (tested)."""
-    import multiprocessing as mp
+def run_seeds_parallel(cfg: StudyConfig, out: Path, t_start: float, executor=None) -> list[dict]:
+    """Every seed of ``cfg`` on an executor (default: the process pool of ``cfg.jobs``): the
+    seeds' preparations (recording and training) are tasks side by side, then all their
+    rollouts share the workers (:func:`experiments.cells.run_cells`). The numbers are those
+    of :func:`run_seed` one seed after the other (tested)."""
+    from experiments.cells import run_cells
+    from experiments.executor import make_executor
 
-    n_jobs = _n_jobs(cfg)
-    ctx = mp.get_context("spawn")  # JAX is multithreaded: never fork it
-    _log(
-        f"[{cfg.task}] preparing seeds {list(cfg.seeds)} in {min(n_jobs, len(cfg.seeds))} processes"
-    )
-    # started with SIGINT ignored (see _run_jobs); on Ctrl-C the training processes are
-    # terminated at once rather than waited for
-    parent_handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ex = executor if executor is not None else make_executor("process", _n_jobs(cfg))
+    got: list = []
     try:
-        pool = ctx.Pool(min(n_jobs, len(cfg.seeds)))
+        run_cells([(cfg, out)], ex, lambda i, per_seed, intr, t0: got.extend(per_seed))
     finally:
-        signal.signal(signal.SIGINT, parent_handler)
-    try:
-        pending = [pool.apply_async(prepare_seed, (cfg, s, out)) for s in cfg.seeds]
-        preps = [r.get() for r in pending]
-    except BaseException:
-        pool.terminate()
-        raise
-    pool.close()
-    pool.join()
-    jobs = [j for p in preps for j in p["jobs"]]
-    _log(f"[{cfg.task}] {len(jobs)} rollouts of {preps[0]['duration']:g} s in {n_jobs} processes")
-    tic = time.perf_counter()
-    try:
-        results = _run_jobs(jobs, {p["seed"]: p["state"] for p in preps}, n_jobs, t_start)
-        interrupted = False
-    except StudyInterrupted as exc:
-        results, interrupted = exc.done, True
-    trials_s = time.perf_counter() - tic
-    out_seeds = []
-    for p in preps:
-        mine = [r for r in results if r["state"] == p["seed"]]
-        out_seeds.append(finish_seed(p, mine, interrupted and len(mine) < len(p["jobs"]), trials_s))
-    return out_seeds
+        if executor is None:
+            ex.close()
+    return got
 
 
 def _share_summary(trials: list, key: str) -> dict:
@@ -911,29 +887,50 @@ PLACEMENT_KEYS = (
 )
 
 
-def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
-    """Run the whole study of one task; write results into ``out_dir``; return the results."""
-    from experiments import report
-    from hsmmgmr.emg.stiffness import PRESETS
+def make_study_executor(cfg: StudyConfig):
+    """The executor of ``cfg`` (``executor``, ``jobs``, ``address``), without a warm start
+    (the entry points add it: :func:`experiments.executor.from_args`)."""
+    from experiments.executor import make_executor
+
+    return make_executor(cfg.executor, cfg.jobs, cfg.address)
+
+
+def run_study(cfg: StudyConfig, out_dir: str | Path, executor=None) -> dict:
+    """Run the whole study of one task; write results into ``out_dir``; return the results.
+
+    ``executor``: where the seeds' preparations and the rollouts run
+    (:mod:`experiments.executor`; default: :func:`make_study_executor`, closed at the end).
+    The results are the same for every executor and worker count."""
+    from experiments.cells import run_cells
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    ex = executor if executor is not None else make_study_executor(cfg)
+    got: dict = {}
+
+    def on_cell(i, per_seed, interrupted, t_start):
+        got["results"] = write_study(cfg, out, per_seed, interrupted, t_start, ex)
+
     t_start = time.perf_counter()
-    per_seed = []
-    interrupted = False
     try:
-        if _n_jobs(cfg) >= 2 and len(cfg.seeds) >= 2:
-            per_seed = run_seeds_parallel(cfg, out, t_start)
-            interrupted = any(s["interrupted"] for s in per_seed)
-        else:
-            for s in cfg.seeds:
-                per_seed.append(run_seed(cfg, s, out, t_start))
-                if per_seed[-1]["interrupted"]:
-                    interrupted = True
-                    break
-    except KeyboardInterrupt:
-        # before or between the rollouts (recording, training): keep the seeds finished
-        interrupted = True
+        try:
+            run_cells([(cfg, out)], ex, on_cell)
+        except KeyboardInterrupt:  # before any task was submitted
+            on_cell(0, [], True, t_start)
+    finally:
+        if executor is None:
+            ex.close()
+    return got["results"]
+
+
+def write_study(
+    cfg: StudyConfig, out: Path, per_seed: list, interrupted: bool, t_start: float, executor
+) -> dict:
+    """The statistics, paired tests, results.json, CSV tables and figures of one study from
+    its seeds' :func:`finish_seed` summaries; returns the results."""
+    from experiments import report
+
+    interrupted = interrupted or any(s["interrupted"] for s in per_seed)
     per_seed = [s for s in per_seed if s["per_cond"]]
     if interrupted:
         _log(f"[{cfg.task}] interrupted: writing the finished trials, marked partial")
@@ -995,7 +992,7 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
     if cfg.task == "button":
         tests += paired_tests(per_seed, pairs, "fragile_success")
     skill = first["skill"]
-    preset = PRESETS[cfg.task]
+    preset = study_preset(cfg)
     axis, joint = task_axis(cfg.task), paper_joint(cfg.task)
     results = {
         "task": cfg.task,
@@ -1014,7 +1011,11 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
             "policy_horizon_s": HORIZON_FACTOR * float(np.max(skill.durations_)),
             "motion_reference": skill.reference_,
             "reg_covar": skill.reg_covar,
-            "var_floor": "phase_variance (auto)",
+            "var_floor": "phase_variance (auto)"
+            if isinstance(cfg.var_floor, str) and cfg.var_floor == "auto"
+            else cfg.var_floor,
+            "reproduction": cfg.reproduction,
+            "k_max_scale": cfg.k_max_scale,
             "trim_rest": skill.trim_rest,
             "windup_margin_rad": 0.05,
             "safety_nets": "off (speed_limit=None, joint_margin=None)",
@@ -1035,7 +1036,9 @@ def run_study(cfg: StudyConfig, out_dir: str | Path) -> dict:
             "log_likelihood_motion": skill.log_likelihood_motion_,
             "log_likelihood_stiffness": skill.log_likelihood_stiffness_,
             "emg_stiffness_vs_teacher_rmse_nm_per_rad": first["k_teacher_dev"],
-            "jobs": _n_jobs(cfg),
+            # how it ran (the only settings that differ between executors and worker counts)
+            "jobs": executor.n_workers,
+            "executor": executor.name,
         },
         "paper": report.PAPER.get(cfg.task, {}),
         "demonstrations": first["demo_stats"],
@@ -1109,8 +1112,9 @@ def main_for(task: str, argv=None) -> int:
         "--jobs",
         type=int,
         default=1,
-        help="worker processes for the rollouts (default 1; 0: one per CPU core); the results "
-        "are the same for every value",
+        help="workers for the seeds' trainings and the rollouts (default 1; 0: one per CPU "
+        "core, or every CPU of the joined Ray cluster); the results are the same for every "
+        "value",
     )
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 demos, 2 trials)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -1122,6 +1126,9 @@ def main_for(task: str, argv=None) -> int:
         help="what the velocity model learns: the command reconstructed from the demos "
         "(auto/equilibrium, default) or the measured angles (ablation, docs/experiments.md)",
     )
+    from experiments import executor as engines
+
+    engines.add_arguments(ap)
     args = ap.parse_args(argv)
     if args.trials is not None and args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
@@ -1134,7 +1141,12 @@ def main_for(task: str, argv=None) -> int:
     cfg.reference = args.reference
     cfg.jobs = args.jobs
     cfg.sweep = not args.no_sweep
-    results = run_study(cfg, args.out)
+    cfg.executor, cfg.address = args.executor, args.address
+    ex = engines.from_args(args, ap)  # the warm start too (JAX's compilation cache)
+    try:
+        results = run_study(cfg, args.out, executor=ex)
+    finally:
+        ex.close()
     print()
     if results["conditions"]:
         print(report.format_tables(results))
