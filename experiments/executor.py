@@ -391,9 +391,7 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise EngineMissing(
-                f"--executor ray needs the cluster extra: {CLUSTER_HINT}"
-            ) from None
+            raise EngineMissing(f"--executor ray needs the cluster extra: {CLUSTER_HINT}") from None
         self._ray = ray
         self._setup = setup
         self._own = False
