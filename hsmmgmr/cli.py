@@ -589,6 +589,12 @@ def _common(sub, name: str, **kwargs) -> argparse.ArgumentParser:
     p.add_argument(
         "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
     )
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="do not use JAX's persistent compilation cache (see hsmmgmr --help)",
+    )
     return p
 
 
@@ -600,6 +606,14 @@ def build_parser() -> argparse.ArgumentParser:
         "method on CSV demonstrations, reproduce, compare study results, plot.",
     )
     ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    ap.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not use JAX's persistent compilation cache (default: on, in "
+        "$XDG_CACHE_HOME/hsmmgmr/jax, i.e. ~/.cache/hsmmgmr/jax: a second run loads the "
+        "compiled HSMM programs instead of compiling them; HSMMGMR_COMPILE_CACHE=0 turns it "
+        "off, HSMMGMR_COMPILE_CACHE=DIR moves it)",
+    )
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     demos_help = "demonstration CSV files or folders (all *.csv in a folder)"
@@ -828,6 +842,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if not args.no_compile_cache:
+        # the warm start: a global JAX setting, so the entry point sets it, never the library
+        from hsmmgmr import _compile_cache
+
+        _compile_cache.enable()
     try:
         _check_counts(args)
         with warnings.catch_warnings():

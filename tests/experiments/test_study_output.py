@@ -276,7 +276,7 @@ def test_interrupt_in_process_keeps_the_finished_rollouts(monkeypatch):
 
     calls = []
 
-    def fake_job(job):
+    def fake_job(job, states=None):
         if len(calls) == 2:
             raise KeyboardInterrupt
         calls.append(job)
