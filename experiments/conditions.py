@@ -1111,10 +1111,10 @@ def main_for(task: str, argv=None) -> int:
     ap.add_argument(
         "--jobs",
         type=int,
-        default=1,
-        help="workers for the seeds' trainings and the rollouts (default 1; 0: one per CPU "
-        "core, or every CPU of the joined Ray cluster); the results are the same for every "
-        "value",
+        default=None,
+        help="workers for the seeds' trainings and the rollouts (0: one per CPU core, or every "
+        "CPU of the Ray cluster; default 1 for the process pool, 0 for Ray); the results are "
+        "the same for every value",
     )
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 demos, 2 trials)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -1139,6 +1139,7 @@ def main_for(task: str, argv=None) -> int:
     cfg = paper_config(task, quick=args.quick, trials=args.trials, seed=args.seed, seeds=seeds)
     cfg.figures = not args.no_figures
     cfg.reference = args.reference
+    args.jobs = engines.default_jobs(args)
     cfg.jobs = args.jobs
     cfg.sweep = not args.no_sweep
     cfg.executor, cfg.address = args.executor, args.address

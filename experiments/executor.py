@@ -543,6 +543,14 @@ def add_arguments(ap) -> None:
     )
 
 
+def default_jobs(args) -> int:
+    """``--jobs`` as given, else 1 for the process pool (one process, as before the seam) and
+    0 (every CPU) for Ray."""
+    if args.jobs is not None:
+        return int(args.jobs)
+    return 1 if args.executor == "process" else 0
+
+
 def from_args(args, ap=None) -> Executor:
     """The executor of a parsed command line (:func:`add_arguments` and ``--jobs``); applies
     the warm start (:mod:`hsmmgmr._compile_cache`) here and on every worker. A missing engine
@@ -555,7 +563,7 @@ def from_args(args, ap=None) -> Executor:
         if folder is not None:
             setup = _compile_cache.Enable(str(folder))
     try:
-        return make_executor(args.executor, args.jobs, args.address, setup)
+        return make_executor(args.executor, default_jobs(args), args.address, setup)
     except (EngineMissing, ValueError) as exc:
         if ap is None:
             raise
