@@ -33,6 +33,7 @@ class _Cell:
     results: dict = field(default_factory=dict)  # seed -> {job index: result}
     rollouts_started: dict = field(default_factory=dict)  # seed -> perf_counter
     rollouts_s: dict = field(default_factory=dict)
+    shared: list = field(default_factory=list)  # the seeds' shared worker states
     total: int = 0
     done: int = 0
 
@@ -95,6 +96,7 @@ def run_cells(
     def prepared(cell: _Cell, seed: int, prep: dict) -> None:
         cell.preps[seed] = prep
         shared = executor.share({seed: prep["state"]})
+        cell.shared.append(shared)
         C._log(
             f"[{prep['tag']}] {len(prep['jobs'])} rollouts of {prep['duration']:g} s "
             + (
@@ -112,6 +114,9 @@ def run_cells(
             owner[id(t)] = (cell, "job", seed, k)
 
     def finish(cell: _Cell, interrupted: bool) -> None:
+        if not interrupted:  # after an interrupt a task may still be reading one
+            for sh in cell.shared:
+                executor.release(sh)
         per_seed = []
         for s in cell.cfg.seeds:
             if s not in cell.preps:

@@ -35,6 +35,7 @@ import signal
 import tempfile
 import threading
 import time
+import uuid
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -81,15 +82,18 @@ class Executor(Protocol):
     """The seam between a study and the engine that runs its tasks.
 
     ``submit(fn, *args, shared=s)`` calls ``fn(*args, value)`` on a worker, ``value`` being the
-    object :meth:`share` was given (unpickled once per worker); ``fn`` must be a module-level
-    function. :meth:`wait` returns as soon as one of the given tasks is done. :meth:`stop`
-    cancels what has not started and (``wait=True``) lets the running tasks finish.
+    object :meth:`share` was given (unpickled once per worker; :meth:`release` frees it once
+    no task needs it any more); ``fn`` must be a module-level function. :meth:`wait` returns
+    as soon as one of the given tasks is done. :meth:`stop` cancels what has not started and
+    (``wait=True``) lets the running tasks finish.
     """
 
     name: str
     n_workers: int
 
     def share(self, obj: Any) -> Shared: ...
+
+    def release(self, shared: Shared) -> None: ...
 
     def submit(self, fn: Callable, *args: Any, shared: Shared | None = None) -> Task: ...
 
@@ -233,7 +237,11 @@ class InlineExecutor:
         self._pending: list[_LazyTask] = []
 
     def share(self, obj: Any) -> Shared:
-        return Shared(f"inline-{next(self._seq)}", pickle.dumps(obj))
+        # a key unique in this process: the cache of shared values outlives the executor
+        return Shared(f"inline-{uuid.uuid4().hex}", pickle.dumps(obj))
+
+    def release(self, shared: Shared) -> None:
+        _SHARED.pop(shared.key, None)
 
     def submit(self, fn: Callable, *args: Any, shared: Shared | None = None) -> _LazyTask:
         t = _LazyTask(next(self._seq), _call, (fn, args, shared, self._setup))
@@ -279,15 +287,18 @@ class ProcessExecutor:
             initargs=(setup,),
         )
         self._dir = tempfile.TemporaryDirectory(prefix="hsmmgmr-shared-")
-        self._seq = itertools.count()
         self._futures: list[cf.Future] = []
 
     def share(self, obj: Any) -> Shared:
         # one file per shared value: a pool cannot address a given worker, so each worker
         # reads it once on its first task that needs it (the same bytes as the other engines)
-        path = Path(self._dir.name) / f"shared-{next(self._seq)}.pkl"
+        path = Path(self._dir.name) / f"shared-{uuid.uuid4().hex}.pkl"
         path.write_bytes(pickle.dumps(obj))
         return Shared(path.name, str(path))
+
+    def release(self, shared: Shared) -> None:
+        # a sweep shares one state per cell: do not keep them all on disk
+        Path(shared.payload).unlink(missing_ok=True)
 
     def submit(self, fn: Callable, *args: Any, shared: Shared | None = None) -> cf.Future:
         # the pool spawns its processes on demand, inside submit
@@ -429,6 +440,11 @@ class RayExecutor:
     def share(self, obj: Any) -> Shared:
         ref = self._ray.put(pickle.dumps(obj))
         return Shared(f"ray-{ref.hex()}", [ref])
+
+    def release(self, shared: Shared) -> None:
+        # the object store frees the bytes when the last reference (this one, the tasks')
+        # goes; a worker's cached copy leaves its small cache in turn
+        shared.payload.clear()
 
     def submit(self, fn: Callable, *args: Any, shared: Shared | None = None) -> _RayTask:
         t = _RayTask(self, next(self._seq), getattr(fn, "__name__", "task"), (fn, args, shared))
