@@ -136,7 +136,9 @@ class ReachConfig:
     sessions: tuple[str, ...] = ("nominal", "drift")
     controls: tuple[str, ...] = ("nn_shuffled",)
     control_targets: int = 10
-    jobs: int = 1  # worker processes; 0: one per CPU core
+    jobs: int = 1  # workers; 0: one per CPU core (or every CPU of the Ray cluster)
+    executor: str = "process"  # experiments.executor.ENGINES
+    address: str | None = None  # --executor ray: the running cluster to join
     quick: bool = False
     figures: bool = True
     user: UserParams = field(default_factory=UserParams)

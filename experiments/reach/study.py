@@ -7,8 +7,6 @@ import argparse
 import csv
 import json
 import math
-import os
-import pickle
 import sys
 import time
 from dataclasses import asdict
@@ -19,7 +17,7 @@ from numpy.typing import NDArray
 
 from experiments.common import mean_interval, wilson_interval
 from experiments.paired import paired_difference, paired_proportions
-from experiments.reach.assessment import _init_worker, _Robot, run_task, sample_targets
+from experiments.reach.assessment import _Robot, run_task, sample_targets
 from experiments.reach.config import (
     CENTRE,
     CONTROL_DT,
@@ -131,14 +129,22 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _n_jobs(cfg: ReachConfig) -> int:
-    if cfg.jobs and cfg.jobs > 0:
-        return int(cfg.jobs)
-    return max(1, os.cpu_count() or 1)
+def _run_shared(job: dict, state: dict) -> dict:
+    """:func:`run_task` on a worker of the executor, ``state`` the study's shared state
+    (unpickled once per worker): installed as :func:`_init_worker` does, once per state."""
+    from experiments.reach import assessment
+
+    if assessment._WORKER.get("_state") is not state:
+        assessment._WORKER.clear()
+        assessment._WORKER.update(state)
+        assessment._WORKER["robot"] = _Robot()
+        assessment._WORKER["_state"] = state
+    return run_task(job)
 
 
-def _run_tasks(jobs: list, state: dict, n_jobs: int, t0: float) -> list:
-    blob = pickle.dumps(state)
+def _run_tasks(jobs: list, state: dict, ex, t0: float) -> list:
+    """The assessment tasks on executor ``ex``, results in job order (as the process pool's
+    map gave them: the tables do not depend on the executor or the worker count)."""
     out = []
 
     def report(r):
@@ -149,31 +155,42 @@ def _run_tasks(jobs: list, state: dict, n_jobs: int, t0: float) -> list:
             f"({len(out)}/{len(jobs)}, {time.perf_counter() - t0:5.1f} s)"
         )
 
-    if n_jobs <= 1:
-        _init_worker(blob)
-        for j in jobs:
-            out.append(run_task(j))
+    shared = ex.share(state)
+    tasks = [ex.submit(_run_shared, j, shared=shared) for j in jobs]
+    try:
+        for t in tasks:
+            out.append(t.result())
             report(out[-1])
-        return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(
-        n_jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(blob,)
-    ) as ex:
-        for r in ex.map(run_task, jobs):
-            out.append(r)
-            report(r)
+    except BaseException:
+        ex.stop(wait=False)
+        raise
     return out
 
 
-def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
-    """Train, assess every decoder x session on the same targets, write the outputs."""
+def run_study(cfg: ReachConfig, out_dir: str | Path, executor=None) -> dict:
+    """Train, assess every decoder x session on the same targets, write the outputs.
+
+    ``executor``: where the training and the assessment tasks run
+    (:mod:`experiments.executor`; default: ``cfg``'s ``executor``/``jobs``/``address``, closed
+    at the end); the same results on every one."""
+    from experiments.executor import make_executor
+
+    ex = executor if executor is not None else make_executor(cfg.executor, cfg.jobs, cfg.address)
+    try:
+        return _run_study(cfg, out_dir, ex)
+    finally:
+        if executor is None:
+            ex.close()
+
+
+def _run_study(cfg: ReachConfig, out_dir: str | Path, ex) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings = {}
-    tr = train(cfg)
+    # the training is a task of the same engine as the assessment (a worker of the pool or
+    # the cluster; in this process for --jobs 1)
+    tr = ex.submit(train, cfg).result()
     timings["training_s"] = time.perf_counter() - t0
     _log(f"[emg_reach] trained in {timings['training_s']:.1f} s; grasp thresholds "
          f"({cfg.threshold_rule}): {tr['thresholds']}")  # fmt: skip
@@ -205,7 +222,7 @@ def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
         "gains": tr["gains"],
     }
     tic = time.perf_counter()
-    tasks = _run_tasks(jobs, state, _n_jobs(cfg), t0)
+    tasks = _run_tasks(jobs, state, ex, t0)
     timings["assessment_s"] = time.perf_counter() - tic
     t_grid = np.arange(0.0, cfg.max_task_s + 1e-9, 1.0)
     conditions, curves = {}, {}
@@ -245,7 +262,7 @@ def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
     results = {
         "study": "emg_reach (seed 003)",
         "settings": {
-            **{k: v for k, v in asdict(cfg).items() if k != "user"},
+            **{k: v for k, v in asdict(cfg).items() if k not in ("user", "address")},
             "user": asdict(cfg.user),
             "fs_emg_hz": FS_EMG,
             "control_dt_s": CONTROL_DT,
@@ -254,7 +271,8 @@ def run_study(cfg: ReachConfig, out_dir: str | Path) -> dict:
             "train_cues": list(TRAIN_CUES),
             "training_duration_s": len(tr["plan"]["velocity"]) * CONTROL_DT,
             "rejected_target_draws": rejected,
-            "jobs": _n_jobs(cfg),
+            "jobs": ex.n_workers,
+            "executor": ex.name,
             "controller": "eq. 22, eigen damping, libfranka joint stiffness, FR3 armature",
         },
         "training": {
@@ -425,7 +443,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=3, help="random seed (default 3)")
     ap.add_argument("--trials", type=int, default=None, help="targets per condition (30)")
     ap.add_argument(
-        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+        "--jobs",
+        type=int,
+        default=None,
+        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
+        "process pool, 0 for Ray); the results are the same for every value",
     )
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 targets, 30 s each)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -437,12 +459,18 @@ def main(argv=None) -> int:
         "default) or fixed (--fixed-threshold for all)",
     )
     ap.add_argument("--fixed-threshold", type=float, default=0.5, help="for --threshold-rule fixed")
+    from experiments import executor as engines
+
+    engines.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.jobs = engines.default_jobs(args)
     if args.trials is not None and args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
     kw = {
         "seed": args.seed,
         "jobs": args.jobs,
+        "executor": args.executor,
+        "address": args.address,
         "figures": not args.no_figures,
         "threshold_rule": args.threshold_rule,
         "fixed_threshold": args.fixed_threshold,
@@ -450,7 +478,11 @@ def main(argv=None) -> int:
     if args.trials is not None:
         kw["targets"] = args.trials
     cfg = quick_config(**kw) if args.quick else ReachConfig(**kw)
-    results = run_study(cfg, args.out)
+    ex = engines.from_args(args, ap)  # the warm start too (JAX's compilation cache)
+    try:
+        results = run_study(cfg, args.out, executor=ex)
+    finally:
+        ex.close()
     print(format_table(results))
     print(f"wrote {Path(args.out) / 'results.json'} ({results['timings']['total_s']:.0f} s)")
     return 0

@@ -8,7 +8,6 @@ import csv
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -77,7 +76,9 @@ def _log(msg: str) -> None:
 class Config:
     trials: int = 48
     seed: int = 0
-    jobs: int = 1  # worker processes; 0: one per CPU core
+    jobs: int = 1  # workers; 0: one per CPU core (or every CPU of the Ray cluster)
+    executor: str = "process"  # experiments.executor.ENGINES
+    address: str | None = None  # --executor ray: the running cluster to join
     quick: bool = False
     figures: bool = True
     out: Path = Path("results/teleimpedance")
@@ -89,10 +90,6 @@ class Config:
             raise ValueError(
                 f"sources must be a non-empty subset of {O.SOURCES}, got {self.sources}"
             )
-
-
-def _n_jobs(jobs: int) -> int:
-    return int(jobs) if jobs and jobs > 0 else max(1, os.cpu_count() or 1)
 
 
 def build_jobs(cfg: Config) -> list[dict]:
@@ -319,15 +316,29 @@ def _static_ratio(groups: dict) -> dict | None:
     return _stat([t["static_force_n"] / t["commanded_force_n"] for t in hs]) if hs else None
 
 
-def run_study(cfg: Config) -> dict:
-    """Run every condition and source; write results.json, CSV tables and figures."""
+def run_study(cfg: Config, executor=None) -> dict:
+    """Run every condition and source; write results.json, CSV tables and figures.
+
+    ``executor``: where the trials run (:mod:`experiments.executor`; default: ``cfg``'s
+    ``executor``/``jobs``/``address``, closed at the end); the same results on every one."""
+    from experiments.executor import make_executor
+
+    ex = executor if executor is not None else make_executor(cfg.executor, cfg.jobs, cfg.address)
+    try:
+        return _run_study(cfg, ex)
+    finally:
+        if executor is None:
+            ex.close()
+
+
+def _run_study(cfg: Config, ex) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     jobs = build_jobs(cfg)
-    n_jobs = _n_jobs(cfg.jobs)
+    n_jobs = ex.n_workers
     _log(f"[teleimpedance] {cfg.trials} trials x (2 constant + {len(cfg.sources)} source(s) x 7 "
-         f"EMG conditions) on {n_jobs} process(es)")  # fmt: skip
+         f"EMG conditions) on {n_jobs} {ex.name} worker(s)")  # fmt: skip
     res = []
 
     def report(r):
@@ -336,18 +347,16 @@ def run_study(cfg: Config) -> dict:
              f"{ok}/{len(r['stats'])} pressed ({len(res)}/{len(jobs)}, "
              f"{time.perf_counter() - t0:5.1f} s)")  # fmt: skip
 
-    if n_jobs <= 1:
-        for j in jobs:
-            res.append(run_job(j))
+    # in job order, as the process pool's map gave them: the tables do not depend on the
+    # executor or the worker count
+    tasks = [ex.submit(run_job, j) for j in jobs]
+    try:
+        for t in tasks:
+            res.append(t.result())
             report(res[-1])
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(n_jobs, mp_context=mp.get_context("spawn")) as ex:
-            for r in ex.map(run_job, jobs):
-                res.append(r)
-                report(r)
+    except BaseException:
+        ex.stop(wait=False)
+        raise
     t_roll = time.perf_counter() - t0
     trials = [s for r in res for s in r["stats"]]
     groups = _by_key(trials)
@@ -374,6 +383,7 @@ def run_study(cfg: Config) -> dict:
             "seed": cfg.seed,
             "quick": cfg.quick,
             "jobs": n_jobs,
+            "executor": ex.name,
             "sources": cfg.sources,
             "task_ranges": R.TASK_RANGES,
             "nominal_task": R.nominal_task_params().asdict(),
@@ -564,11 +574,19 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (default 48)")
     ap.add_argument(
-        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+        "--jobs",
+        type=int,
+        default=None,
+        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
+        "process pool, 0 for Ray); the results are the same for every value",
     )
     ap.add_argument("--quick", action="store_true", help="8 trials (two per scenario)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    from experiments import executor as engines
+
+    engines.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.jobs = engines.default_jobs(args)
     trials = args.trials if args.trials is not None else (8 if args.quick else 48)
     if trials < 1:
         ap.error(f"--trials must be >= 1, got {trials}")
@@ -579,8 +597,14 @@ def main(argv=None) -> int:
         quick=args.quick,
         figures=not args.no_figures,
         out=Path(args.out),
+        executor=args.executor,
+        address=args.address,
     )
-    results = run_study(cfg)
+    ex = engines.from_args(args, ap)  # the warm start too (JAX's compilation cache)
+    try:
+        results = run_study(cfg, executor=ex)
+    finally:
+        ex.close()
     print(format_table(results))
     print(f"wrote {cfg.out / 'results.json'} ({results['timings']['total_s']:.0f} s)")
     return 0

@@ -126,10 +126,9 @@ def _comparable(res: dict) -> dict:
     return out
 
 
-def _study(out: Path, *args: str) -> dict:
+def _study(out: Path, *args: str, module: str = "experiments.button_press") -> dict:
     proc = subprocess.run(
-        [sys.executable, "-m", "experiments.button_press", "--quick", "--no-figures"]
-        + ["--out", str(out), *args],
+        [sys.executable, "-m", module, "--quick", "--no-figures", "--out", str(out), *args],
         cwd=ROOT,
         env=ENV,
         capture_output=True,
@@ -151,7 +150,7 @@ while True:
 """
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def ray_cluster():
     """A real local Ray cluster of 2 worker CPUs, started by a helper process (its own
     process group) and shut down with it; yields its address."""
@@ -192,6 +191,37 @@ def test_ray_cluster_gives_the_results_of_one_process(tmp_path, ray_cluster):
     assert a == b
     trials = (tmp_path / "ray" / "table_trials.csv").read_text()
     assert trials == (tmp_path / "process1" / "table_trials.csv").read_text()
+
+
+def _without_fit_times(res: dict) -> dict:
+    """The reach study's training entry less its fit times (wall clock, run-only)."""
+    for fit in res.get("training", {}).get("fit", {}).values():
+        fit.pop("fit_s", None)
+    return res
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "module, args",
+    [
+        ("experiments.teleimpedance_button", ("--trials", "2")),
+        ("experiments.emg_reach", ()),
+    ],
+)
+def test_ray_cluster_gives_the_results_of_one_process_other_studies(
+    tmp_path, ray_cluster, module, args
+):
+    ref = _study(tmp_path / "process1", "--jobs", "1", *args, module=module)
+    res = _study(
+        tmp_path / "ray", "--executor", "ray", "--address", ray_cluster, *args, module=module
+    )
+    assert res["settings"]["executor"] == "ray" and res["settings"]["jobs"] == 2
+    assert _without_fit_times(_comparable(res)) == _without_fit_times(_comparable(ref))
+    tables = sorted(p.name for p in (tmp_path / "process1").glob("table_*.csv"))
+    assert tables
+    for table in tables:
+        ray_table = (tmp_path / "ray" / table).read_text()
+        assert ray_table == (tmp_path / "process1" / table).read_text(), table
 
 
 def test_ray_executor_local_cluster_keeps_order():
