@@ -27,6 +27,7 @@ import itertools
 import json
 import math
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -73,6 +74,22 @@ def _positive_float(text: str) -> float:
         raise ValueError(f"must be a positive number, got {text!r}")
     return v
 
+
+#: What each ``--set`` name changes (the sweep's --help).
+SETTING_HELP = {
+    "n_states_motion": "K of the motion HSMM on [q, dq] (paper: 15 button, 12 box)",
+    "n_states_stiffness": "K of the stiffness HSMM on [q, k] (paper: 20 button, 15 box)",
+    "n_demos": "demonstrations recorded per seed (paper: 6 button, 5 box)",
+    "n_iter": "EM iterations at most",
+    "trials": "randomised trials per condition",
+    "var_floor": "the HSMMs' variance floor: auto (from the demonstrations' spread), none, or "
+    "a number",
+    "reg_covar": "relative covariance regularisation of both HSMMs (default 0.01)",
+    "reproduction": "the HSMM conditions' reproduction: gmr (eq. 20, the paper's) or lqt (the "
+    "tracker); the -lqt conditions always track",
+    "k_max_scale": "eq. 10's upper stiffness limits (and condition high's K_max) times this",
+    "reference": "what the velocity model learns: auto, measured or equilibrium",
+}
 
 #: ``--set`` names: the StudyConfig field each sets, and its parser.
 SETTINGS = {
@@ -285,9 +302,17 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(
         prog="python -m experiments.sweep",
-        description="A grid of settings x seeds of the button or box study: one results.json "
-        "per cell, cells.csv, summary.csv (mean and 95 %% interval over the seeds) and "
-        "summary.png. Complete cells are not run again (resume after an interruption).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="settings (--set NAME=V1,V2,...):\n"
+        + "\n".join(f"  {k:<19} {v}" for k, v in SETTING_HELP.items())
+        + "\n\noutputs: OUT/<setting>/seed_<s>/results.json (+ CSV tables, cell.json), "
+        "OUT/cells.csv,\n  OUT/summary.csv, OUT/summary.png (docs/performance.md: on a cluster)",
+        description=textwrap.fill(
+            "A grid of settings x seeds of the button or box study: one results.json per "
+            "cell, cells.csv, summary.csv (mean and 95 % interval over the seeds) and "
+            "summary.png. Complete cells are not run again (resume after an interruption).",
+            88,
+        ),
     )
     ap.add_argument("--study", choices=sorted(STUDIES), default="button_press")
     ap.add_argument("--seeds", default="0,1", help="seeds: 0-19, 0,1,5 or 0-3,7 (default 0,1)")
