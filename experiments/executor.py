@@ -412,6 +412,9 @@ class RayExecutor:
             else:
                 self._local_env()
                 ray.init(
+                    # "local": a new cluster of our own, never one that `ray start` or
+                    # $RAY_ADDRESS left on this machine (ray.init's default would join it)
+                    address="local",
                     num_cpus=int(n_workers) if n_workers and n_workers > 0 else _cpu_count(),
                     include_dashboard=False,
                     log_to_driver=True,

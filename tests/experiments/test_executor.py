@@ -142,7 +142,7 @@ def _study(out: Path, *args: str, module: str = "experiments.button_press") -> d
 _HEAD = """
 import signal, sys, time
 import ray
-ctx = ray.init(num_cpus=2, include_dashboard=False)
+ctx = ray.init(address="local", num_cpus=2, include_dashboard=False)
 print(ctx.address_info["gcs_address"], flush=True)
 signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))
 while True:
