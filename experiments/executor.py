@@ -36,7 +36,7 @@ import tempfile
 import threading
 import time
 import uuid
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -428,7 +428,7 @@ class RayExecutor:
         self._limit = self.n_workers if explicit else 2 * max(self.n_workers, cpus)
         self._remote = ray.remote(num_cpus=1)(_call)
         self._seq = itertools.count()
-        self._queue: list[_RayTask] = []
+        self._queue: deque[_RayTask] = deque()  # submitted here, not yet to Ray
         self._running: dict = {}  # ref -> task
 
     @staticmethod
@@ -457,7 +457,7 @@ class RayExecutor:
 
     def _pump(self) -> None:
         while self._queue and len(self._running) < self._limit:
-            t = self._queue.pop(0)
+            t = self._queue.popleft()
             if t.done():  # cancelled while queued
                 continue
             fn, args, shared = t.args
