@@ -120,6 +120,36 @@ def test_the_library_never_sets_the_compilation_cache():
     assert proc.stdout.strip().splitlines()[-1] == "None"
 
 
+@pytest.mark.parametrize("flag", [None, "--no-compile-cache"])
+def test_the_cli_sets_the_cache_unless_told_not_to(tmp_path, flag):
+    """`hsmmgmr` (an entry point) points JAX's cache at the user cache folder."""
+    argv = ["fit", str(tmp_path / "missing.csv"), "--states", "3", "--out", str(tmp_path / "s")]
+    code = (
+        "import jax\n"
+        "from hsmmgmr import cli\n"
+        f"rc = cli.main({argv + ([flag] if flag else [])!r})\n"
+        "print(rc, repr(jax.config.jax_compilation_cache_dir))"
+    )
+    env = {
+        k: v
+        for k, v in ENV.items()
+        if k not in ("JAX_COMPILATION_CACHE_DIR", "HSMMGMR_COMPILE_CACHE")
+    }
+    env["XDG_CACHE_HOME"] = str(tmp_path / "xdg")
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    rc, folder = proc.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert rc != "0"  # the demonstration file does not exist: the command fails, cleanly
+    try:
+        import platformdirs  # noqa: F401
+    except ImportError:
+        want = repr(str(tmp_path / "xdg" / "hsmmgmr" / "jax")) if flag is None else "None"
+        assert folder == want, proc.stderr[-2000:]
+    else:
+        assert (folder == "None") == (flag is not None)
+
+
 def _comparable(res: dict) -> dict:
     out = {k: v for k, v in res.items() if k not in RUN_ONLY}
     out["settings"] = {k: v for k, v in res["settings"].items() if k not in HOW_IT_RAN}
