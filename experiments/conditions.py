@@ -9,7 +9,9 @@
 3. trains the two HSMMs (:class:`hsmmgmr.skill.Skill`: data-derived variance floor, rest
    trimmed); the demonstrations are compared on the same trimmed windows everywhere;
 4. runs every condition over the same seeded randomised trials (trial ``i`` of a seed uses the
-   same perturbed scene, start pose and hold under every condition), in parallel processes;
+   same perturbed scene, start pose and hold under every condition), as tasks of the chosen
+   executor (:mod:`experiments.executor`: this machine's process pool or a Ray cluster; each
+   seed's steps 1-3 are a task too, :mod:`experiments.cells`);
 5. computes the statistics (:mod:`experiments.common`), pools the seeds, runs paired exact
    tests, writes ``results.json``, CSV tables and figures (:mod:`experiments.report`,
    :mod:`experiments.figures`).
