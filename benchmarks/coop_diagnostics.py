@@ -36,6 +36,7 @@ from dataclasses import replace
 
 import numpy as np
 
+import experiments.coop.learners as learners
 import experiments.coop.sim as sim
 from experiments.coop.sim import SessionConfig, run_session, target_points
 from hsmmgmr.models.gpomdp import GPOMDP
@@ -284,7 +285,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     nseg = args.segments or (14 if args.task == "1d" else 12)
     if args.bias_trial is not None:
-        sim.GPOMDP = _Recorder
+        learners.GPOMDP = _Recorder
         bias_check(args.task, args.seed, args.bias_trial, nseg)
         return 0
     if args.sweep_seeds:
@@ -309,7 +310,7 @@ def main(argv=None) -> int:
         cfg = replace(cfg, baseline=args.baseline)
     if args.beta is not None:
         cfg = replace(cfg, beta=args.beta, beta_per="decision")
-    sim.GPOMDP = _Recorder  # record the learner's updates in this process
+    learners.GPOMDP = _Recorder  # record the learner's updates in this process
     print(
         f"task {args.task}, seed {args.seed}, {nseg} segments, alpha_p {cfg.alpha_p:g}; "
         f"load {os.getloadavg()[0]:.1f}"

@@ -21,15 +21,23 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hsmmgmr.emg import (
-    Envelope,
-    TappedDelayEstimator,
-    activation_filter,
-    envelope,
-    fit_activation_filter,
-    r2_score,
+from experiments.coop.calibration import (  # noqa: F401  (re-exported: moved from here)
+    FS,
+    Calibration,
+    StreamingEstimator,
+    calibrate,
+    calibration_postures,
+    force_from_torque,
+    hand_coords,
 )
-from hsmmgmr.models.gpomdp import GPOMDP
+from experiments.coop.learners import (  # noqa: F401  (re-exported: moved from here)
+    N_MOVES,
+    baseline_index,
+    make_agent,
+    make_learner,
+    n_baselines,
+)
+from experiments.coop.metrics import SUMMARY_KEYS, axis_names, log_columns, summarise
 from hsmmgmr.robots.admittance import admittance_step
 from hsmmgmr.robots.cartesian import dls_joint_velocity
 from hsmmgmr.robots.controller import LIBFRANKA_K_GAINS, ImpedanceController
@@ -43,25 +51,24 @@ from hsmmgmr.robots.cooperative import (
     PlanarArm,
     SpatialArm,
     muscle_set_3d,
-    solve_transpose_2x2,
 )
 
 #: Conditions of issue 11, in order.
-CONDITIONS = ("oracle", "fixed", "drift", "drift+gpomdp", "no-estimator")
+CONDITIONS = ("oracle", "fixed", "drift", "drift+gpomdp", "no-estimator", "drift+nlms")
 CONDITION_LABELS = {
     "oracle": "1 oracle (true hand force)",
     "fixed": "2 fixed estimator, no drift",
     "drift": "3 fixed estimator, drift",
     "drift+gpomdp": "4 estimator + GPOMDP, drift",
     "no-estimator": "5 no estimator (robot holds)",
+    "drift+nlms": "6 estimator + task-error NLMS, drift",
 }
+#: conditions whose sEMG drifts (the same drift per trial)
+DRIFTING = ("drift", "drift+gpomdp", "drift+nlms")
 R_DOWN = np.diag([1.0, -1.0, -1.0])
-FS = 200.0
 SUB = 5  # physics steps per 200 Hz tick
 TASKS = ("1d", "3d")
 BASELINES = ("phase", "move", "running")
-#: moves in the task's target cycle (1-D mid-high-mid-low, 3-D A-x-A-z: target_points)
-N_MOVES = 4
 #: 3-D task geometry (docs/cooperative_holding.md): end-effector start, person's shoulder
 EE_START_3D = (0.45, 0.0, 0.45)
 SHOULDER_3D = (1.05, 0.15, 0.70)
@@ -120,6 +127,12 @@ class SessionConfig:
     reward_sigma: tuple[float, float] = (0.2, 0.002)
     gamma_a: float = 0.1
     gamma_emg: float = 0.1
+    # task-error NLMS (condition 6, hsmmgmr.models.task_error; chosen on seeds 0 and 2: docs)
+    #: step, N of correction per metre of mean hold error (converges below twice the
+    #: person's hold stiffness on the quasi-static model)
+    nlms_mu: float = 50.0
+    #: the hold window starts this long after t_target, s (the loop's settling)
+    nlms_settle_s: float = 0.2
     # robot
     #: constant action added to f_est when no learner runs (finite-difference diagnostics)
     action_offset: float = 0.0
@@ -178,12 +191,17 @@ class SessionConfig:
             )
         if self.variant not in ("delay", "activation"):
             raise ValueError(f"variant must be 'delay' or 'activation', got {self.variant!r}")
-        for name in ("adm_mass", "segment_s", "move_s", "person_kp", "alpha_p"):
+        for name in ("adm_mass", "segment_s", "move_s", "person_kp", "alpha_p", "nlms_mu"):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.move_s > self.segment_s:
             raise ValueError("move_s must not exceed segment_s")
+        if not 0.0 <= self.nlms_settle_s < self.segment_s - self.move_s:
+            raise ValueError(
+                f"nlms_settle_s must be in [0, segment_s - move_s = "
+                f"{self.segment_s - self.move_s:g}) s (inside the hold), got {self.nlms_settle_s!r}"
+            )
         if self.beta_per not in ("decision", "tick"):
             raise ValueError(f"beta_per must be 'decision' or 'tick', got {self.beta_per!r}")
         if self.baseline not in BASELINES:
@@ -208,63 +226,6 @@ class SessionConfig:
         d["task"] = asdict(self.task)
         d["muscles"] = asdict(self.muscles)
         return d
-
-
-def n_baselines(cfg: SessionConfig) -> int:
-    """Number of the learner's baselines (:attr:`SessionConfig.baseline`)."""
-    n_phases = max(1, int(round(cfg.segment_s * FS)) // cfg.policy_ticks)
-    return {"phase": n_phases, "move": N_MOVES * n_phases, "running": 1}[cfg.baseline]
-
-
-def baseline_index(cfg: SessionConfig, k: int) -> int:
-    """The baseline of the reward whose last tick is ``k`` (200 Hz): its decision index within
-    the segment ("phase"), and the segment's move in the 4-move cycle ("move"), or 0.
-
-    Any action-independent baseline keeps GPOMDP unbiased; the reward of eq. 21 repeats with
-    the decision phase and, since up/down or out/back moves differ, with the move
-    (benchmarks/coop_diagnostics.py measures how much of its spread each removes)."""
-    if cfg.baseline == "running":
-        return 0
-    seg_ticks = int(round(cfg.segment_s * FS))
-    n_phases = max(1, seg_ticks // cfg.policy_ticks)
-    phase = min((k % seg_ticks) // cfg.policy_ticks, n_phases - 1)
-    if cfg.baseline == "phase":
-        return phase
-    seg = min(k // seg_ticks, cfg.n_segments - 1)
-    return (seg % N_MOVES) * n_phases + phase
-
-
-def make_learner(cfg: SessionConfig, rng: np.random.Generator) -> GPOMDP:
-    """The GPOMDP learner of condition 4: one Gaussian per task axis on the envelopes.
-
-    The trace discount is ``cfg.beta`` per 200 Hz tick (``beta_per="tick"``, the study's
-    default: 0.82 per 0.1-s decision, a 0.5-s memory) or per decision (``"decision"``:
-    appendix B's step, 0.99 = a 10-s memory). The per-tick trace credits an action only with
-    the next half second of reward, shorter than the person-robot loop's response: its
-    estimate is biased (measured once with the wrong sign); the per-decision trace is
-    unbiased there but several times noisier, and neither learns measurably within a
-    session (docs/cooperative_holding.md, "Why the learner learns little";
-    tests/models/test_gpomdp.py shows the mechanism on a toy problem).
-    """
-    nc, na = cfg.n_channels, len(cfg.axes)
-    W0 = None
-    if cfg.policy_w0 is not None:
-        s0 = cfg.sigma0 if cfg.sigma0 is not None else 0.5 * cfg.sigma_scale
-        p_s = s0 / cfg.sigma_scale
-        W0 = np.zeros((na, nc + 1))
-        W0[:, :-1] = np.asarray(cfg.policy_w0, dtype=np.float64)
-        W0[:, -1] = np.log(p_s / (1.0 - p_s))
-    return GPOMDP(
-        nc,
-        na,
-        alpha_p=cfg.alpha_p,
-        beta=cfg.beta if cfg.beta_per == "decision" else cfg.beta**cfg.policy_ticks,
-        sigma_scale=cfg.sigma_scale,
-        sigma0=cfg.sigma0,
-        W0=W0,
-        n_baselines=n_baselines(cfg),
-        seed=rng,
-    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -347,169 +308,6 @@ def rotation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
             np.dot(a[0], b[1]) - np.dot(a[1], b[0]),
         ]
     )
-
-
-# ------------------------------------------------------------------------------------------
-# calibration
-# ------------------------------------------------------------------------------------------
-@dataclass
-class Calibration:
-    """Fitted force estimator of one person (torques from sEMG, force via the arm posture)."""
-
-    estimator: TappedDelayEstimator
-    scale: np.ndarray  # per-channel envelope normalisation
-    variant: str
-    act_params: dict | None
-    r2_torque: np.ndarray  # validation R^2 of the two joint torques
-    adj_r2_torque: np.ndarray
-    r2_force_z: float
-    rmse_force_z: float
-
-    def envelope_stream(self) -> Envelope:
-        nc = int(self.scale.shape[0])
-        if self.variant == "delay":
-            return Envelope("paper", fs=FS, n_channels=nc, ma_window_s=5 / FS, lowpass_hz=3.6)
-        p = self.act_params
-        return Envelope(
-            "activation",
-            fs=FS,
-            n_channels=nc,
-            gamma1=p["gamma1"],
-            gamma2=p["gamma2"],
-            delay=p["delay"],
-            scale=self.scale,
-        )
-
-
-class StreamingEstimator:
-    """Sample-by-sample form of the fitted tapped-delay estimator (same output as
-    ``TappedDelayEstimator.predict`` on the whole signal, row by row).
-
-    Raises ``ValueError`` when a sample's sEMG channel count differs from the fit's.
-    """
-
-    def __init__(self, est: TappedDelayEstimator, n_channels: int) -> None:
-        self.n_channels = int(n_channels)
-        if est.coef_.shape[0] != est.n_lags * self.n_channels:
-            raise ValueError(
-                f"the estimator was fitted on {est.coef_.shape[0] // est.n_lags} sEMG channels, "
-                f"not {self.n_channels}"
-            )
-        self.coef = est.coef_
-        self.icpt = est.intercept_
-        self.hist = np.zeros((est.n_lags, self.n_channels))
-
-    def update(self, m: np.ndarray) -> np.ndarray:
-        """Push one envelope sample (n_channels,) and return the estimate (n_outputs,)."""
-        if m.shape != (self.n_channels,):
-            raise ValueError(
-                f"sEMG sample has {m.shape} channels but the estimator was fitted on "
-                f"{self.n_channels}; record the calibration with the same electrodes"
-            )
-        self.hist[1:] = self.hist[:-1]
-        self.hist[0] = m
-        return self.hist.reshape(-1) @ self.coef + self.icpt
-
-
-def _smooth_profile(rng, n: int, lo: float, hi: float, knot_s: float = 0.8) -> np.ndarray:
-    n_knots = int(np.ceil(n / (knot_s * FS))) + 2
-    knots = rng.uniform(lo, hi, n_knots)
-    t = np.arange(n) / FS
-    y = np.interp(t, np.arange(n_knots) * knot_s, knots)
-    w = int(0.2 * FS)
-    return np.convolve(np.pad(y, (w, w), mode="edge"), np.ones(w) / w, mode="same")[w:-w]
-
-
-def force_from_torque(J: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Hand force ``J^-T tau`` (closed form for the planar arm's 2x2 ``J``)."""
-    if J.shape == (2, 2):
-        return solve_transpose_2x2(J, tau)
-    return np.linalg.solve(J.T, tau)
-
-
-def hand_coords(cfg: SessionConfig, p: np.ndarray):
-    """The arm's view of a world hand position: (x, z) for the planar arm, (x, y, z) in 3-D."""
-    return (p[0], p[2]) if cfg.task_kind == "1d" else p
-
-
-def calibration_postures(cfg: SessionConfig, rng: np.random.Generator) -> np.ndarray:
-    """Hand positions (calib_postures, 3) m of the calibration, shuffled: 1-D heights spanning
-    the targets at the start x; 3-D the corners and centre of the reaching square
-    (A, A + r x, A + r z, A + r (x + z), A + r (x + z) / 2) at the hand."""
-    task = cfg.task
-    if cfg.task_kind == "1d":
-        lo, _, hi = task.targets
-        heights = rng.permutation(np.linspace(lo - 0.01, hi + 0.01, cfg.calib_postures))
-        h = np.tile(task.hand_start, (len(heights), 1))
-        h[:, 2] = heights
-        return h
-    r = cfg.reach_m
-    off = np.array([[0, 0, 0], [r, 0, 0], [0, 0, r], [r, 0, r], [r / 2, 0, r / 2]])
-    idx = rng.permutation(np.arange(cfg.calib_postures) % len(off))
-    return task.hand_start + off[idx]
-
-
-def calibrate(cfg: SessionConfig, arm, rng: np.random.Generator) -> Calibration:
-    """Isometric calibration: the person pushes in known directions at five postures.
-
-    The hand is held at ``calib_postures`` postures spanning the task
-    (:func:`calibration_postures`), pushing with smooth random forces (vertical 0-25 N,
-    horizontal +-5 N, along x only in 1-D, along x and y in 3-D); sEMG without drift (s = 0).
-    The estimator maps the normalised envelopes to the two joint torques (teacher:
-    ``J^T F`` of the true force and posture, the seed's inverse-dynamics teacher of eq. 6);
-    the hand force is then ``J^-T tau`` from the posture (eq. 9's role). Fitted on the first
-    80 % of the recording, scored on the last 20 % (a posture not in the fit).
-    """
-    mus = cfg.muscles
-    per = int(cfg.calib_s_per_posture * FS)
-    hands = calibration_postures(cfg, rng)
-    n = per * cfg.calib_postures
-    fz = _smooth_profile(rng, n, 0.0, 25.0)
-    fx = _smooth_profile(rng, n, -5.0, 5.0)
-    if cfg.task_kind == "1d":
-        F = np.stack([fx, fz], axis=1)
-    else:
-        F = np.stack([fx, _smooth_profile(rng, n, -5.0, 5.0), fz], axis=1)
-    J_post = np.array([arm.jacobian(arm.ik(hand_coords(cfg, h))) for h in hands])
-    J = np.repeat(J_post, per, axis=0)
-    tau_des = np.einsum("tij,ti->tj", J, F)
-    e = mus.excitation(tau_des)
-    b, a = mus.filter_coeffs()
-    import scipy.signal
-
-    act = scipy.signal.lfilter(b, a, e, axis=0)
-    tau = mus.torque(act)
-    f_true = np.linalg.solve(np.transpose(J, (0, 2, 1)), tau[..., None])[..., 0]
-    nc = cfg.n_channels
-    drift0 = Drift.none(nc)
-    emg = EMGModel(n, FS, seed=rng, n_channels=nc)
-    raw = emg.batch(e, drift0.gains(0.0), drift0.mixing(0.0, emg.crosstalk))
-    n_fit = int(0.8 * n)
-    if cfg.variant == "delay":
-        env = envelope(raw, FS, kind="paper", ma_window_s=5 / FS, lowpass_hz=3.6)
-        scale = np.percentile(env[:n_fit], 95, axis=0)
-        feats = env / scale
-        est = TappedDelayEstimator(n_lags=cfg.n_taps)
-        act_params = None
-    else:
-        env = envelope(raw, FS, kind="rectify_lowpass")
-        scale = np.percentile(env[:n_fit], 95, axis=0)
-        e_n = env / scale
-        # BB (channel 2) against the elbow torque (the last joint in both arms)
-        p = fit_activation_filter(e_n[:n_fit, 2], tau[:n_fit, -1], FS)
-        feats = activation_filter(e_n, p.gamma1, p.gamma2, p.delay)
-        est = TappedDelayEstimator(n_lags=1)
-        act_params = {"gamma1": p.gamma1, "gamma2": p.gamma2, "delay": int(p.delay)}
-    est.fit(feats[:n_fit], tau[:n_fit])
-    tau_hat = est.predict(feats)[n_fit:]
-    r2_t = np.atleast_1d(r2_score(tau[n_fit:], tau_hat))
-    from hsmmgmr.emg import adjusted_r2
-
-    adj = np.atleast_1d(adjusted_r2(tau[n_fit:], tau_hat, est.n_features_))
-    f_hat = np.linalg.solve(np.transpose(J[n_fit:], (0, 2, 1)), tau_hat[..., None])[..., 0]
-    r2_f = float(r2_score(f_true[n_fit:, -1], f_hat[:, -1]))
-    rmse_f = float(np.sqrt(np.mean((f_true[n_fit:, -1] - f_hat[:, -1]) ** 2)))
-    return Calibration(est, scale, cfg.variant, act_params, r2_t, adj, r2_f, rmse_f)
 
 
 # ------------------------------------------------------------------------------------------
@@ -653,7 +451,7 @@ def run_session(
     nc, axes = cfg.n_channels, list(cfg.axes)
     na = len(axes)
     cal = calibrate(cfg, arm, trial_rng(seed, trial, 0))
-    drifting = condition in ("drift", "drift+gpomdp")
+    drifting = condition in DRIFTING
     drift = Drift.draw(trial_rng(seed, trial, 1), magnitude=cfg.drift_magnitude, n_channels=nc)
     if not drifting:
         drift = Drift.none(nc)
@@ -665,9 +463,6 @@ def run_session(
         for g in (cfg.person_kp, cfg.person_kd)
     )
     motor = 1.0 + cfg.motor_noise * prng.standard_normal((n_ticks, nc))
-    learner = None
-    if condition == "drift+gpomdp":
-        learner = make_learner(cfg, trial_rng(seed, trial, 3))
     env_stream = cal.envelope_stream()
     est = StreamingEstimator(cal.estimator, n_channels=emg.carrier.shape[1])
     b_act, a_act = mus.filter_coeffs()
@@ -677,6 +472,7 @@ def run_session(
     u1 = np.zeros(nc)
     u2 = np.zeros(nc)
     targets = target_points(cfg)
+    agent = make_agent(condition, cfg, trial_rng(seed, trial, 3), targets)
 
     sc.reset()
     robot = RobotLoop(sc, ctrl, cfg, carry_share=True)
@@ -686,7 +482,6 @@ def run_session(
     x_h0 = task.hand_start[0]
     g_z = np.array([0.0, 0.0, GRAVITY])
     a_pol = np.full(na, cfg.action_offset)
-    r_acc = 0.0
     hand_force = np.zeros(3)
 
     cols = ["t"] + log_columns(cfg) + ["reward", "effort"]
@@ -749,12 +544,8 @@ def run_session(
                 cfg.gamma_a,
                 cfg.gamma_emg,
             )
-            r_acc += r
-            if learner is not None and k % cfg.policy_ticks == 0:
-                if k > 0 and cfg.learn:
-                    learner.update(r_acc / cfg.policy_ticks, phase=baseline_index(cfg, k - 1))
-                a_pol = learner.act(m)
-                r_acc = 0.0
+            if agent is not None:
+                a_pol = agent.step(k, m, r, p_load)
             # --- robot: admittance reference, differential IK, feed-forward of its share
             if condition == "oracle":
                 f_inp = f_true
@@ -806,105 +597,10 @@ def run_session(
         calib_adj_r2_torque=cal.adj_r2_torque.tolist(),
         calib_r2_force_z=cal.r2_force_z,
         calib_rmse_force_z=cal.rmse_force_z,
-        learner_w=None if learner is None else learner.W.tolist(),
+        learner_w=None if agent is None else agent.W.tolist(),
     )
     if keep_log:
         # a diverged session keeps only the ticks it ran
         n_run = n_ticks if diverged_at is None else int(round(diverged_at * FS))
         out["log"] = {c: log[:n_run, i].tolist() for i, c in enumerate(cols)}
-    return out
-
-
-SUMMARY_KEYS = (
-    "rms_error_m",
-    "final_error_m",
-    "rms_error_last_m",
-    "person_mean_force_n",
-    "person_effort",
-    "force_rmse_n",
-    "force_r2",
-    "input_rmse_n",
-    "input_rmse_last_n",
-    "reward_total",
-)
-
-
-def axis_names(cfg: SessionConfig) -> list[str]:
-    """Names of the task axes: ["z"] (1-D) or ["x", "y", "z"]."""
-    return ["xyz"[a] for a in cfg.axes]
-
-
-def log_columns(cfg: SessionConfig) -> list[str]:
-    """Per-axis log columns: load position, plan, robot reference, true/estimated/input
-    force, learner action (``z_load``, ..., ``f_true_z``, ...)."""
-    ax = axis_names(cfg)
-    out = []
-    for q in ("{}_load", "{}_des", "{}_ref", "f_true_{}", "f_est_{}", "f_inp_{}", "action_{}"):
-        out += [q.format(a) for a in ax]
-    return out
-
-
-def summarise(log: np.ndarray, cols: list[str], targets: np.ndarray, cfg: SessionConfig) -> dict:
-    """Metrics of one session (definitions in docs/cooperative_holding.md).
-
-    Errors are Euclidean over the task axes (1-D: the height error); force errors over the
-    force vector along the task axes; ``force_r2`` pools the axes (1 - SS_res / SS_tot with
-    each axis about its own mean; 1-D: the R^2 of the vertical force); the person's mean
-    force is the mean vertical force (1-D) or the mean force magnitude (3-D)."""
-    c = {name: i for i, name in enumerate(cols)}
-    ax = axis_names(cfg)
-
-    def block(q: str) -> np.ndarray:
-        return log[:, [c[q.format(a)] for a in ax]]
-
-    t = log[:, c["t"]]
-    seg_n = int(round(cfg.segment_s * FS))
-    p_load = block("{}_load")
-    err2 = np.sum((p_load - block("{}_des")) ** 2, axis=1)
-    ev = t >= cfg.segment_s  # the first segment is the start-up
-    last = t >= (cfg.n_segments - max(1, cfg.n_segments // 3)) * cfg.segment_s
-    f_true, f_est, f_inp = block("f_true_{}"), block("f_est_{}"), block("f_inp_{}")
-    fe2 = np.sum((f_est - f_true) ** 2, axis=1)
-    fi2 = np.sum((f_inp - f_true) ** 2, axis=1)
-    rows = []
-    for s in range(cfg.n_segments):
-        sl = slice(s * seg_n, (s + 1) * seg_n)
-        d_end = p_load[sl][-1] - targets[s + 1]
-        move = targets[s + 1] - targets[s]
-        rows.append(
-            {
-                "segment": s,
-                "axis": ax[int(np.argmax(np.abs(move)))] if np.any(move) else "-",
-                "reward": float(np.sum(log[sl, c["reward"]])),
-                "rms_error_m": float(np.sqrt(np.mean(err2[sl]))),
-                "final_error_m": float(np.sqrt(np.sum(d_end**2))),
-                "final_error_axes_m": [float(v) for v in d_end],
-                "force_rmse_n": float(np.sqrt(np.mean(fe2[sl]))),
-                "effort": float(np.mean(log[sl, c["effort"]])),
-            }
-        )
-    fe = [r["final_error_m"] for r in rows[1:]]
-    if len(ax) == 1:
-        r2 = float(r2_score(f_true[ev, 0], f_est[ev, 0]))
-        f_person = float(np.mean(f_true[ev, 0]))
-    else:
-        ss_res = np.sum((f_true[ev] - f_est[ev]) ** 2)
-        ss_tot = np.sum((f_true[ev] - f_true[ev].mean(axis=0)) ** 2)
-        r2 = float(1.0 - ss_res / ss_tot)
-        f_person = float(np.mean(np.sqrt(np.sum(f_true[ev] ** 2, axis=1))))
-    out = {
-        "rms_error_m": float(np.sqrt(np.mean(err2[ev]))),
-        "final_error_m": float(np.mean(fe)),
-        "rms_error_last_m": float(np.sqrt(np.mean(err2[last]))),
-        "person_mean_force_n": f_person,
-        "person_effort": float(np.mean(log[ev, c["effort"]])),
-        "force_rmse_n": float(np.sqrt(np.mean(fe2[ev]))),
-        "force_r2": r2,
-        "input_rmse_n": float(np.sqrt(np.mean(fi2[ev]))),
-        "input_rmse_last_n": float(np.sqrt(np.mean(fi2[last]))),
-        "reward_total": float(np.sum(log[ev, c["reward"]])),
-        "segments": rows,
-    }
-    for i, a in enumerate(ax):
-        out[f"force_rmse_{a}_n"] = float(np.sqrt(np.mean((f_est[ev, i] - f_true[ev, i]) ** 2)))
     return out
