@@ -1,13 +1,13 @@
 """Cooperative holding with virtual force sensing (seed 002).
 
 ``python -m experiments.cooperative_holding [--task 1d|3d] [--quick] [--out DIR] [--seed N]
-[--trials N] [--jobs N]``
+[--trials N] [--segments N] [--jobs N]``
 
 The Panda and a simulated person carry a 2 kg load; the robot feels the person only through
 sEMG (tapped-delay estimator fitted in a calibration phase), moves under the seed's admittance
-law, and - under drift of the sEMG - adapts on line by GPOMDP (:mod:`experiments.coop`,
-docs/cooperative_holding.md). Five conditions over seeded trials; writes results.json, CSV
-tables and figures.
+law, and - under drift of the sEMG - adapts on line by the seed's GPOMDP or by the task-error
+RLS (:mod:`experiments.coop`, docs/cooperative_holding.md). Six conditions over seeded
+trials; writes results.json, CSV tables and figures.
 """
 
 from __future__ import annotations
@@ -24,22 +24,27 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m experiments.cooperative_holding",
         description="Seed 002's cooperative holding, simulated: oracle, fixed estimator, "
-        "fixed estimator under sEMG drift, estimator + GPOMDP under drift, no estimator; "
+        "fixed estimator under sEMG drift, estimator + GPOMDP under drift, no estimator, "
+        "estimator + task-error RLS under drift; "
         "seeded trials, 95 %% intervals, results.json, CSV tables and figures.",
     )
     ap.add_argument(
         "--task",
         choices=("1d", "3d"),
         default="1d",
-        help="1d: load height (section 3.3); 3d: reaching 0.2 m along x or z (section 4.3)",
+        help="1d: load height (section 3.3), 20 segments of 2 s; 3d: reaching 0.2 m along x or "
+        "z (section 4.3), 9 segments of 2.5 s (the seed's episode)",
     )
     ap.add_argument("--out", default=None, help="output folder (results/cooperative[_3d])")
     ap.add_argument("--seed", type=int, default=None, help="study seed (default 1)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (10)")
     ap.add_argument(
+        "--segments", type=int, default=None, help="segments per session (1d: 20, 3d: 9)"
+    )
+    ap.add_argument(
         "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
     )
-    ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 12) segments")
+    ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 9) segments")
     ap.add_argument(
         "--variant",
         choices=("delay", "activation"),
@@ -56,6 +61,7 @@ def main(argv=None) -> int:
             quick=args.quick,
             trials=args.trials,
             seed=args.seed,
+            segments=args.segments,
             task=args.task,
             jobs=args.jobs,
             variant=args.variant,

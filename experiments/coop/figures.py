@@ -14,6 +14,7 @@ _COLORS = {
     "drift": "tab:red",
     "drift+gpomdp": "tab:green",
     "no-estimator": "tab:purple",
+    "drift+rls": "tab:orange",
 }
 
 
@@ -62,7 +63,7 @@ def force_estimate(logs: dict, path: Path) -> Path:
     """Estimated vs true hand force (seed Fig. 15, top; 3-D: Fig. 20), per axis, without and
     with drift, trial 0."""
     plt = _plt()
-    show = [c for c in ("fixed", "drift", "drift+gpomdp") if c in logs]
+    show = [c for c in ("fixed", "drift", "drift+gpomdp", "drift+rls") if c in logs]
     lg0 = logs[show[0]]
     ax_names = [k[len("f_true_") :] for k in lg0 if k.startswith("f_true_")]
     fig, axes = plt.subplots(
@@ -77,9 +78,9 @@ def force_estimate(logs: dict, path: Path) -> Path:
         for ax, a in zip(row, ax_names, strict=True):
             ax.plot(lg["t"], lg[f"f_true_{a}"], "k", lw=1, label="true hand force (validation)")
             ax.plot(lg["t"], lg[f"f_est_{a}"], color=_COLORS[c], lw=0.9, label="f_est from sEMG")
-            if c == "drift+gpomdp":
+            if c in ("drift+gpomdp", "drift+rls"):
                 ax.plot(
-                    lg["t"], lg[f"f_inp_{a}"], color="tab:orange", lw=0.7, label="f_inp = f_est + a"
+                    lg["t"], lg[f"f_inp_{a}"], color="tab:brown", lw=0.7, label="f_inp = f_est + a"
                 )
             ax.set_ylabel(f"force {a} (N)")
             ax.set_title(CONDITION_LABELS[c], fontsize=9)
@@ -133,7 +134,7 @@ def learning_curve(results: dict, path: Path) -> Path:
     groups = [None] if len(moves) <= 1 else moves
     fig, axes = plt.subplots(len(groups), 2, figsize=(10, 3.5 * len(groups)), squeeze=False)
     for g, row in zip(groups, axes, strict=True):
-        for c in ("fixed", "drift", "drift+gpomdp"):
+        for c in ("fixed", "drift", "drift+gpomdp", "drift+rls"):
             if c not in results["conditions"]:
                 continue
             lc = results["conditions"][c]["learning_curve"]

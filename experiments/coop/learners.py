@@ -2,7 +2,7 @@
 
 Condition 4 (``drift+gpomdp``): the seed's GPOMDP (:mod:`hsmmgmr.models.gpomdp`), moved here
 unchanged from :mod:`experiments.coop.sim` (which re-exports the names). Condition 6
-(``drift+nlms``): the task-error NLMS (:mod:`hsmmgmr.models.task_error`), a gradient of the
+(``drift+rls``): the task-error RLS (:mod:`hsmmgmr.models.task_error`), a gradient of the
 hold error through the robot's own admittance and load model. Both get the same per-tick
 signals from :func:`experiments.coop.sim.run_session` through :meth:`step`; each uses only
 what a robot without a force sensor has (docs/cooperative_holding.md).
@@ -16,7 +16,7 @@ import numpy as np
 
 from experiments.coop.calibration import FS
 from hsmmgmr.models.gpomdp import GPOMDP
-from hsmmgmr.models.task_error import TaskErrorNLMS
+from hsmmgmr.models.task_error import TaskErrorRLS
 
 if TYPE_CHECKING:
     from experiments.coop.sim import SessionConfig
@@ -112,18 +112,24 @@ class GPOMDPAgent:
 
 class TaskErrorAgent:
     """Condition 6: the correction ``a = W m`` on every tick; the hold window of each segment
-    (from ``t_target + nlms_settle_s`` to the segment's end) feeds the task error
+    (from ``t_target + rls_settle_s`` to the segment's end) feeds the task error
     ``p_load - p*`` (the bar's position from the robot's kinematics, the segment's target of
-    eq. 21) and ``m`` to :class:`hsmmgmr.models.task_error.TaskErrorNLMS`, which steps once
+    eq. 21) and ``m`` to :class:`hsmmgmr.models.task_error.TaskErrorRLS`, which steps once
     at the segment's end. The reward is not used (the task error is its argument)."""
 
     def __init__(self, cfg: SessionConfig, targets: np.ndarray) -> None:
         self.cfg = cfg
         self.targets = np.asarray(targets, dtype=np.float64)
         na = len(cfg.axes)
-        self.learner = TaskErrorNLMS(cfg.n_channels, na, mu=cfg.nlms_mu, W0=cfg.policy_w0)
+        self.learner = TaskErrorRLS(
+            cfg.n_channels,
+            na,
+            kappa_hat=cfg.rls_kappa,
+            prior_precision=cfg.rls_lambda,
+            W0=cfg.policy_w0,
+        )
         self.seg_ticks = int(round(cfg.segment_s * FS))
-        self.k_hold = int(round((cfg.move_s + cfg.nlms_settle_s) * FS))
+        self.k_hold = int(round((cfg.move_s + cfg.rls_settle_s) * FS))
 
     def step(self, k: int, m: np.ndarray, r: float, p_load: np.ndarray) -> np.ndarray:
         """Tick ``k``: state ``m`` (n_channels,), reward (unused), load position (n_axes,) m;
@@ -148,6 +154,6 @@ def make_agent(
     """The learner of a condition (None for conditions without one)."""
     if condition == "drift+gpomdp":
         return GPOMDPAgent(cfg, rng)
-    if condition == "drift+nlms":
+    if condition == "drift+rls":
         return TaskErrorAgent(cfg, targets)
     return None

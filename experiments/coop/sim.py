@@ -54,17 +54,18 @@ from hsmmgmr.robots.cooperative import (
 )
 
 #: Conditions of issue 11, in order.
-CONDITIONS = ("oracle", "fixed", "drift", "drift+gpomdp", "no-estimator", "drift+nlms")
+CONDITIONS = ("oracle", "fixed", "drift", "drift+gpomdp", "no-estimator", "drift+rls")
 CONDITION_LABELS = {
     "oracle": "1 oracle (true hand force)",
     "fixed": "2 fixed estimator, no drift",
     "drift": "3 fixed estimator, drift",
     "drift+gpomdp": "4 estimator + GPOMDP, drift",
     "no-estimator": "5 no estimator (robot holds)",
-    "drift+nlms": "6 estimator + task-error NLMS, drift",
+    "drift+rls": "6 estimator + task-error RLS, drift",
 }
-#: conditions whose sEMG drifts (the same drift per trial)
-DRIFTING = ("drift", "drift+gpomdp", "drift+nlms")
+#: conditions whose sEMG drifts (the same drift per trial), and those that learn on line
+DRIFTING = ("drift", "drift+gpomdp", "drift+rls")
+LEARNERS = ("drift+gpomdp", "drift+rls")
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 SUB = 5  # physics steps per 200 Hz tick
 TASKS = ("1d", "3d")
@@ -127,12 +128,14 @@ class SessionConfig:
     reward_sigma: tuple[float, float] = (0.2, 0.002)
     gamma_a: float = 0.1
     gamma_emg: float = 0.1
-    # task-error NLMS (condition 6, hsmmgmr.models.task_error; chosen on seeds 0 and 2: docs)
-    #: step, N of correction per metre of mean hold error (converges below twice the
-    #: person's hold stiffness on the quasi-static model)
-    nlms_mu: float = 50.0
-    #: the hold window starts this long after t_target, s (the loop's settling)
-    nlms_settle_s: float = 0.2
+    # task-error RLS (condition 6, hsmmgmr.models.task_error; chosen on seeds 0 and 2: docs)
+    #: the robot's assumed hold stiffness of the person, N/m (the teacher's scale)
+    rls_kappa: float = 100.0
+    #: prior precision of the weights against a 1 N^2 per-segment teacher noise
+    rls_lambda: float = 0.1
+    #: the hold window starts this long after t_target, s: about the person-robot loop's
+    #: time constant C / (A K_p) = 45 / (2 x 150) = 0.15 s, rounded up (not tuned)
+    rls_settle_s: float = 0.2
     # robot
     #: constant action added to f_est when no learner runs (finite-difference diagnostics)
     action_offset: float = 0.0
@@ -191,16 +194,24 @@ class SessionConfig:
             )
         if self.variant not in ("delay", "activation"):
             raise ValueError(f"variant must be 'delay' or 'activation', got {self.variant!r}")
-        for name in ("adm_mass", "segment_s", "move_s", "person_kp", "alpha_p", "nlms_mu"):
+        for name in (
+            "adm_mass",
+            "segment_s",
+            "move_s",
+            "person_kp",
+            "alpha_p",
+            "rls_kappa",
+            "rls_lambda",
+        ):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.move_s > self.segment_s:
             raise ValueError("move_s must not exceed segment_s")
-        if not 0.0 <= self.nlms_settle_s < self.segment_s - self.move_s:
+        if not 0.0 <= self.rls_settle_s < self.segment_s - self.move_s:
             raise ValueError(
-                f"nlms_settle_s must be in [0, segment_s - move_s = "
-                f"{self.segment_s - self.move_s:g}) s (inside the hold), got {self.nlms_settle_s!r}"
+                f"rls_settle_s must be in [0, segment_s - move_s = "
+                f"{self.segment_s - self.move_s:g}) s (inside the hold), got {self.rls_settle_s!r}"
             )
         if self.beta_per not in ("decision", "tick"):
             raise ValueError(f"beta_per must be 'decision' or 'tick', got {self.beta_per!r}")

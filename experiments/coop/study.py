@@ -21,11 +21,14 @@ from experiments.common import mean_interval
 from experiments.coop.sim import (
     CONDITION_LABELS,
     CONDITIONS,
+    LEARNERS,
     TASKS,
     SessionConfig,
     run_session,
 )
 
+#: 3-D session: the seed's episode, nine trials of 2.5 s (section 4.3.1)
+N_SEGMENTS_3D = 9
 #: Per-trial metrics summarised with a 95 % interval over trials.
 METRICS = (
     "rms_error_m",
@@ -45,8 +48,8 @@ METRICS = (
 @dataclass
 class StudyConfig:
     """What to run. ``task``: "1d" (section 3.3, 20 segments of 2 s) or "3d" (section 4.3,
-    16 segments of 2.5 s). ``quick``: 6 trials of 14 (1-D) or 12 (3-D) segments (the
-    test-suite size)."""
+    9 segments of 2.5 s: the seed's episode of nine 2.5-s trials). ``quick``: 6 trials of 14
+    (1-D) or 9 (3-D) segments (the test-suite size)."""
 
     seed: int = 1
     trials: int = 10
@@ -59,17 +62,25 @@ class StudyConfig:
 
     @classmethod
     def make(
-        cls, *, quick: bool = False, trials: int | None = None, seed: int | None = None, **kw
+        cls,
+        *,
+        quick: bool = False,
+        trials: int | None = None,
+        seed: int | None = None,
+        segments: int | None = None,
+        **kw,
     ) -> StudyConfig:
         cfg = cls(**kw)
         if cfg.task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {cfg.task!r}")
         if cfg.n_segments is None:
-            cfg.n_segments = 20 if cfg.task == "1d" else 16
+            cfg.n_segments = 20 if cfg.task == "1d" else N_SEGMENTS_3D
         if quick:
-            cfg.trials, cfg.n_segments = 6, (14 if cfg.task == "1d" else 12)
+            cfg.trials, cfg.n_segments = 6, (14 if cfg.task == "1d" else N_SEGMENTS_3D)
         if trials is not None:
             cfg.trials = int(trials)
+        if segments is not None:
+            cfg.n_segments = int(segments)
         if seed is not None:
             cfg.seed = int(seed)
         if cfg.trials < 2:
@@ -133,6 +144,52 @@ def _interval(x) -> dict:
     return {"mean": m, "lo": lo, "hi": hi, "n": int(x.size)}
 
 
+def _ok(*rows: dict) -> bool:
+    return not any(r.get("diverged") for r in rows)
+
+
+def _paired_vs_drift(by: dict, metric: str, learner: str | None) -> dict | None:
+    """Paired drift-vs-fixed comparison over the trials where fixed, drift and ``learner``
+    (if given) all completed, and the learner's recovery of the drift's loss on the same
+    pairs. None with fewer than two pairs."""
+    third = by[learner] if learner else by["drift"]
+    rows = zip(by["fixed"], by["drift"], third, strict=True)
+    p = np.array([(a[metric], b[metric], g[metric]) for a, b, g in rows if _ok(a, b, g)])
+    if p.shape[0] < 2:
+        return None
+    loss = p[:, 1] - p[:, 0]
+    d = {
+        "drift_minus_fixed": _interval(loss),
+        # scale-free paired effects: the drift's size differs a lot between trials
+        "log_drift_over_fixed": _interval(np.log(p[:, 1] / p[:, 0])),
+        "pairs": int(p.shape[0]),
+        "learners": {},
+    }
+    if learner:
+        gain = p[:, 1] - p[:, 2]
+        d["learners"][learner] = {
+            "pairs": int(p.shape[0]),
+            "drift_minus_learner": _interval(gain),
+            "log_drift_over_learner": _interval(np.log(p[:, 1] / p[:, 2])),
+            "recovered_fraction": float(gain.mean() / loss.mean()) if loss.mean() else None,
+            "recovered_fraction_per_trial": _interval(gain / loss),
+        }
+    return d
+
+
+def _paired(by: dict, metric: str, base: str, other: str) -> dict:
+    """``base`` minus ``other`` per trial (both completed): difference and log ratio."""
+    rows = zip(by[base], by[other], strict=True)
+    p = np.array([(a[metric], b[metric]) for a, b in rows if _ok(a, b)])
+    if p.shape[0] < 2:
+        return {"gpomdp_minus_learner": _interval([]), "log_gpomdp_over_learner": _interval([])}
+    return {
+        "pairs_vs_gpomdp": int(p.shape[0]),
+        "gpomdp_minus_learner": _interval(p[:, 0] - p[:, 1]),
+        "log_gpomdp_over_learner": _interval(np.log(p[:, 0] / p[:, 1])),
+    }
+
+
 def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
     """Per-condition intervals, learning curves and the paired drift/recovery comparison."""
     by = {
@@ -162,33 +219,26 @@ def summarise_study(cfg: StudyConfig, runs: list[dict]) -> dict:
         }
     comp = {}
     if all(c in by for c in ("fixed", "drift")):
-        with_g = "drift+gpomdp" in by
         for metric in ("rms_error_last_m", "input_rmse_last_n", "rms_error_m"):
-            third = by["drift+gpomdp"] if with_g else by["drift"]
-            rows = zip(by["fixed"], by["drift"], third, strict=True)
-            pairs = [
-                (a[metric], b[metric], g[metric])
-                for a, b, g in rows
-                if not (a.get("diverged") or b.get("diverged") or g.get("diverged"))
-            ]
-            p = np.array(pairs)
-            if p.shape[0] < 2:
+            d = _paired_vs_drift(by, metric, "drift+gpomdp" if "drift+gpomdp" in by else None)
+            if d is None:
                 continue
-            loss = p[:, 1] - p[:, 0]
-            d = {
-                "drift_minus_fixed": _interval(loss),
-                # scale-free paired effects: the drift's size differs a lot between trials
-                "log_drift_over_fixed": _interval(np.log(p[:, 1] / p[:, 0])),
-                "pairs": int(p.shape[0]),
-            }
-            if with_g:
-                gain = p[:, 1] - p[:, 2]
+            if "drift+gpomdp" in by:  # condition 4 under its historical keys
+                g = d["learners"]["drift+gpomdp"]
                 d.update(
-                    drift_minus_gpomdp=_interval(gain),
-                    log_drift_over_gpomdp=_interval(np.log(p[:, 1] / p[:, 2])),
-                    recovered_fraction=float(gain.mean() / loss.mean()) if loss.mean() else None,
-                    recovered_fraction_per_trial=_interval(gain / loss),
+                    drift_minus_gpomdp=g["drift_minus_learner"],
+                    log_drift_over_gpomdp=g["log_drift_over_learner"],
+                    recovered_fraction=g["recovered_fraction"],
+                    recovered_fraction_per_trial=g["recovered_fraction_per_trial"],
                 )
+            for c in LEARNERS:
+                if c == "drift+gpomdp" or c not in by:
+                    continue
+                e = _paired_vs_drift(by, metric, c)
+                if e is not None:
+                    d["learners"][c] = e["learners"][c]
+                    if "drift+gpomdp" in by:
+                        d["learners"][c].update(_paired(by, metric, "drift+gpomdp", c))
             comp[metric] = d
     return {"conditions": conds, "comparison": comp}
 
@@ -240,7 +290,7 @@ def format_tables(results: dict) -> str:
         ("force_rmse_n", "f_est RMSE N", 1.0),
         ("force_r2", "f_est R2", 1.0),
     ]
-    lines = ["condition                         " + " | ".join(f"{h:>22}" for _, h, _ in cols)]
+    lines = ["condition" + " " * 28 + " | ".join(f"{h:>22}" for _, h, _ in cols)]
     for _c, d in results["conditions"].items():
         cells = []
         for m, _, s in cols:
@@ -249,25 +299,32 @@ def format_tables(results: dict) -> str:
                 cells.append(f"{'-':>22}")
             else:
                 cells.append(f"{s * iv['mean']:7.3f} [{s * iv['lo']:6.3f},{s * iv['hi']:6.3f}]")
-        lines.append(f"{d['label']:<33} " + " | ".join(cells))
+        lines.append(f"{d['label']:<36} " + " | ".join(cells))
+
+    def iv(x: dict, f: str = ".4f") -> str:
+        if x["mean"] is None:
+            return "-"
+        return f"{x['mean']:{f}} [{x['lo']:{f}}, {x['hi']:{f}}]"
+
     for metric, d in results["comparison"].items():
-        if "drift_minus_gpomdp" not in d:
-            a, la = d["drift_minus_fixed"], d["log_drift_over_fixed"]
-            lines.append(
-                f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}] "
-                f"(log ratio {la['mean']:.3f} [{la['lo']:.3f}, {la['hi']:.3f}])"
-            )
-            continue
-        a, b = d["drift_minus_fixed"], d["drift_minus_gpomdp"]
-        la, lb = d["log_drift_over_fixed"], d["log_drift_over_gpomdp"]
-        frac = d["recovered_fraction"]
         lines.append(
-            f"{metric}: drift - fixed {a['mean']:.4f} [{a['lo']:.4f}, {a['hi']:.4f}] "
-            f"(log ratio {la['mean']:.3f} [{la['lo']:.3f}, {la['hi']:.3f}]); drift - gpomdp "
-            f"{b['mean']:.4f} [{b['lo']:.4f}, {b['hi']:.4f}] (log ratio {lb['mean']:.3f} "
-            f"[{lb['lo']:.3f}, {lb['hi']:.3f}]); recovered "
-            f"{'-' if frac is None else f'{100 * frac:.0f} %'}"
+            f"{metric}: drift - fixed {iv(d['drift_minus_fixed'])} "
+            f"(log ratio {iv(d['log_drift_over_fixed'], '.3f')}; {d['pairs']} pairs)"
         )
+        for c, g in d.get("learners", {}).items():
+            frac = g["recovered_fraction"]
+            line = (
+                f"  {c}: drift - learner {iv(g['drift_minus_learner'])} (log ratio "
+                f"{iv(g['log_drift_over_learner'], '.3f')}); recovered "
+                f"{'-' if frac is None else f'{100 * frac:.0f} %'} (per trial "
+                f"{iv(g['recovered_fraction_per_trial'], '.2f')}; {g['pairs']} pairs)"
+            )
+            if "gpomdp_minus_learner" in g:
+                line += (
+                    f"; gpomdp - learner {iv(g['gpomdp_minus_learner'])} (log ratio "
+                    f"{iv(g['log_gpomdp_over_learner'], '.3f')})"
+                )
+            lines.append(line)
     return "\n".join(lines)
 
 

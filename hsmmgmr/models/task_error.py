@@ -12,27 +12,40 @@ Policy: the mean of eq. 20 without exploration, ``a = W s``, ``W`` of shape
 
 Model (the robot's own admittance and load model). In a hold the admittance
 ``M z'' + C z' + K z = A (f_est + a - f_u)`` is at rest, so its input is zero:
-``f_est + a = f_u`` (``f_u``: the robot's model of the partner's share). A partner who holds
-the load off target by ``e = p - p*`` pushes ``f_h = f_u - kappa e`` with an unknown positive
-stiffness ``kappa`` per axis, so the controller's input error is ``f_est + a - f_h = kappa e``:
-the hold error reads out the estimator's bias plus the correction, with a known sign and an
-unknown scale, and ``d e / d a = I / kappa``. The gradient of the episode's loss
-``L_j = 1/2 |e_bar_j|^2`` (``e_bar_j``, ``s_bar_j``: means over the episode's hold window) is
+``f_est + a = f_u`` (``f_u``: the robot's model of the partner's share of the load). A partner
+who holds the load off target by ``e = p - p*`` pushes ``f_h = f_u - kappa e`` with a positive
+stiffness ``kappa`` per axis, so the controller's input error is ``f_est + a - f_h =
+kappa e``: the hold error reads out the estimator's bias plus the correction, with a known
+sign, and ``d e / d a = I / kappa``. The gradient of an episode's loss
+``L_j = 1/2 |e_bar_j|^2`` (``e_bar_j``, ``s_bar_j``: means over the episode's hold window,
+during which ``W = W_j`` is constant) is
 
 ``dL_j / dW = e_bar_j s_bar_j^T / kappa``
 
-(first order: the state's own response to ``W`` is neglected). The normalised-LMS step on it,
-once per episode,
+(first order: the state's own response to ``W`` is neglected). With the robot's assumed
+stiffness ``kappa_hat`` the episode gives a *teacher*, the correction that would have zeroed
+its hold error,
 
-``W <- W - mu e_bar_j s_bar_j^T / (s_bar_j^T s_bar_j + eps)``
+``y_j = W_j s_bar_j - kappa_hat e_bar_j``   (n_actions,), newtons,
 
-changes the correction at the mean hold state by ``-mu e_bar_j`` newtons (``mu``, N/m, is the
-step: the robot's assumed partner stiffness times a relaxation factor), the smallest change of
-``W`` that does so (Kaczmarz's projection). On the quasi-static model the hold error then
-shrinks by the factor ``1 - mu / kappa`` per episode along ``s_bar``: it converges for
-``0 < mu < 2 kappa``, in one episode at ``mu = kappa``. Everything but ``mu`` is measured; no
-exploration noise is needed (the gradient comes from the model, not from the reward's
-correlation with random actions), so each episode gives a full, low-variance step.
+and the learner is the ridge least-squares fit of ``y_j = W s_bar_j`` over the episodes so far
+(a Gauss-Newton step on the summed ``L_j``: the gradient preconditioned by the episodes'
+information), computed recursively (RLS, no forgetting):
+
+``P_0 = I / lambda``,
+``k_j = P_{j-1} s_bar_j / (1 + s_bar_j^T P_{j-1} s_bar_j)``,
+``W_{j+1} = W_j + (y_j - W_j s_bar_j) k_j^T = W_j - kappa_hat e_bar_j k_j^T``,
+``P_j = P_{j-1} - k_j s_bar_j^T P_{j-1}``,
+
+i.e. ``W_{J+1} = argmin_W sum_{j<=J} |y_j - W s_bar_j|^2 + lambda |W - W_0|_F^2``.
+``lambda`` is the prior precision of ``W`` relative to a per-episode teacher noise of 1 N^2:
+it bounds ``W`` along envelope directions the holds have not excited (a large weight there
+would act on the moves, where the envelopes do vary). The first step at ``lambda -> 0`` is
+the normalised-LMS step ``-kappa_hat e_bar s_bar^T / |s_bar|^2`` (the correction at
+``s_bar`` moves by ``-kappa_hat e_bar``); later steps average the episodes' teachers, so
+holds at different postures with different biases are fitted jointly instead of chased one
+after the other. No exploration noise: the gradient comes from the model, not from the
+reward's correlation with random actions.
 """
 
 from __future__ import annotations
@@ -43,9 +56,10 @@ from numpy.typing import ArrayLike, NDArray
 from hsmmgmr._validate import positive
 
 __all__ = [
-    "TaskErrorNLMS",
+    "TaskErrorRLS",
+    "hold_teacher",
     "linear_action",
-    "nlms_step",
+    "rls_step",
     "task_error_gradient",
 ]
 
@@ -77,7 +91,7 @@ def task_error_gradient(e_bar: FloatArray, s_bar: FloatArray, kappa: float = 1.0
     s_bar : ndarray, shape (n_state,)
         Mean state over the same window.
     kappa : float
-        The partner's hold stiffness, N/m (unknown to the robot: only the direction is used).
+        The partner's hold stiffness, N/m.
 
     Returns
     -------
@@ -87,47 +101,72 @@ def task_error_gradient(e_bar: FloatArray, s_bar: FloatArray, kappa: float = 1.0
     return np.outer(e_bar, s_bar) / kappa
 
 
-def nlms_step(
-    W: FloatArray, e_bar: FloatArray, s_bar: FloatArray, mu: float, eps: float = 1e-6
+def hold_teacher(
+    W: FloatArray, e_bar: FloatArray, s_bar: FloatArray, kappa_hat: float
 ) -> FloatArray:
-    """Normalised-LMS step ``W - mu e_bar s_bar^T / (s_bar^T s_bar + eps)`` (a new array).
+    """The correction that would have zeroed the hold error, ``W s_bar - kappa_hat e_bar``.
 
     Parameters
     ----------
     W : ndarray, shape (n_actions, n_state)
+        Weights applied during the episode.
     e_bar : ndarray, shape (n_actions,)
         Mean hold error, m.
     s_bar : ndarray, shape (n_state,)
         Mean hold state.
-    mu : float
-        Step, N/m: the correction at ``s_bar`` moves by ``-mu e_bar`` (up to ``eps``).
-    eps : float
-        Regulariser of the normalisation (a state near zero gives a bounded step).
+    kappa_hat : float
+        Assumed hold stiffness of the partner, N/m.
 
     Returns
     -------
-    ndarray, shape (n_actions, n_state)
+    ndarray, shape (n_actions,)
+        N.
     """
-    return W - mu * np.outer(e_bar, s_bar) / (float(s_bar @ s_bar) + eps)
+    return W @ s_bar - kappa_hat * e_bar
 
 
-class TaskErrorNLMS:
-    """Episode-wise normalised LMS on the hold error (thin class on the functions above).
+def rls_step(
+    W: FloatArray, P: FloatArray, s_bar: FloatArray, y: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """One recursive-least-squares step of ``y = W s`` on the pair ``(s_bar, y)``.
+
+    Parameters
+    ----------
+    W : ndarray, shape (n_actions, n_state)
+    P : ndarray, shape (n_state, n_state)
+        Inverse of the accumulated information ``lambda I + sum_j s_bar_j s_bar_j^T``.
+    s_bar : ndarray, shape (n_state,)
+    y : ndarray, shape (n_actions,)
+        Teacher (:func:`hold_teacher`).
+
+    Returns
+    -------
+    W, P : new arrays of the input shapes.
+    """
+    Ps = P @ s_bar
+    k = Ps / (1.0 + float(s_bar @ Ps))
+    W_new = W + np.outer(y - W @ s_bar, k)
+    P_new = P - np.outer(k, Ps)
+    return W_new, 0.5 * (P_new + P_new.T)  # symmetric against round-off
+
+
+class TaskErrorRLS:
+    """Episode-wise least-squares correction from the hold error (thin class on the functions).
 
     Call :meth:`act` every control tick, :meth:`observe` on every tick of the episode's hold
-    window and :meth:`end_episode` once at the episode's end (it applies :func:`nlms_step` to
-    the window's means).
+    window and :meth:`end_episode` once at the episode's end: it forms the episode's teacher
+    from the window's means (:func:`hold_teacher`) and takes one :func:`rls_step`.
 
     Parameters
     ----------
     n_state, n_actions : int
         Dimensions of ``s`` and ``a``.
-    mu : float
-        Step, N/m, > 0 (module docstring: converges for ``mu < 2 kappa``).
-    eps : float, default 1e-6
-        Regulariser of the normalisation, >= 0.
+    kappa_hat : float
+        The robot's assumed hold stiffness of its partner, N/m, > 0 (module docstring).
+    prior_precision : float
+        ``lambda`` > 0: ridge weight of ``|W - W0|^2`` against a 1 N^2 per-episode noise.
     W0 : array_like, shape (n_actions, n_state), optional
-        Initial weights (default zero: no correction).
+        Initial weights and prior mean (default zero: no correction).
     """
 
     def __init__(
@@ -135,19 +174,20 @@ class TaskErrorNLMS:
         n_state: int,
         n_actions: int,
         *,
-        mu: float,
-        eps: float = 1e-6,
+        kappa_hat: float,
+        prior_precision: float,
         W0: ArrayLike | None = None,
     ) -> None:
         for name, v in (("n_state", n_state), ("n_actions", n_actions)):
             if isinstance(v, bool) or int(v) != v or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         self.n_state, self.n_actions = int(n_state), int(n_actions)
-        self.mu = positive(mu, "mu", "N/m", hint="the correction per metre of hold error")
-        e = float(eps)
-        if not np.isfinite(e) or e < 0.0:
-            raise ValueError(f"eps must be a finite number >= 0, got {eps!r}")
-        self.eps = e
+        self.kappa_hat = positive(
+            kappa_hat, "kappa_hat", "N/m", hint="the partner's assumed hold stiffness"
+        )
+        self.prior_precision = positive(
+            prior_precision, "prior_precision", hint="it bounds W along unexcited directions"
+        )
         shape = (self.n_actions, self.n_state)
         W = np.zeros(shape) if W0 is None else np.array(W0, dtype=np.float64)
         if W.shape != shape or not np.all(np.isfinite(W)):
@@ -156,13 +196,14 @@ class TaskErrorNLMS:
         self.reset()
 
     def reset(self, weights: bool = True) -> None:
-        """Clear the window's sums and the episode count (and the weights if asked)."""
+        """Clear the window's sums (and, if asked, the weights, the information and the count)."""
         if weights:
             self.W = self._W0.copy()
+            self.P = np.eye(self.n_state) / self.prior_precision
+            self.n_updates = 0
         self._e_sum = np.zeros(self.n_actions)
         self._s_sum = np.zeros(self.n_state)
         self._n = 0
-        self.n_updates = 0
 
     def _state(self, s: ArrayLike) -> FloatArray:
         ss = np.asarray(s, dtype=np.float64).reshape(-1)
@@ -184,13 +225,12 @@ class TaskErrorNLMS:
         self._n += 1
 
     def end_episode(self) -> bool:
-        """Apply the step to the window's means and clear them; False if nothing was observed."""
+        """Step on the window's means and clear them; False (no step) if nothing was observed."""
         if self._n == 0:
             return False
-        n = self._n
-        self.W = nlms_step(self.W, self._e_sum / n, self._s_sum / n, self.mu, self.eps)
-        self._e_sum[:] = 0.0
-        self._s_sum[:] = 0.0
-        self._n = 0
+        e_bar, s_bar = self._e_sum / self._n, self._s_sum / self._n
+        y = hold_teacher(self.W, e_bar, s_bar, self.kappa_hat)
+        self.W, self.P = rls_step(self.W, self.P, s_bar, y)
+        self.reset(weights=False)
         self.n_updates += 1
         return True
