@@ -91,7 +91,14 @@ def quick(tmp_path_factory):
 def test_quick_run_writes_results_csv_and_figures(quick):
     res, out = quick
     data = json.loads((out / "results.json").read_text())
-    assert set(data["conditions"]) == {"oracle", "fixed", "drift", "drift+gpomdp", "no-estimator"}
+    assert set(data["conditions"]) == {
+        "oracle",
+        "fixed",
+        "drift",
+        "drift+gpomdp",
+        "no-estimator",
+        "drift+rls",
+    }
     for d in data["conditions"].values():
         assert d["trials"] == 6 and len(d["rows"]) == 6
         iv = d["metrics"]["rms_error_m"]
