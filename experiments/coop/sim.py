@@ -128,7 +128,8 @@ class SessionConfig:
     reward_sigma: tuple[float, float] = (0.2, 0.002)
     gamma_a: float = 0.1
     gamma_emg: float = 0.1
-    # task-error RLS (condition 6, hsmmgmr.models.task_error; chosen on seeds 0 and 2: docs)
+    # task-error RLS (condition 6, hsmmgmr.models.task_error), chosen on seeds 0 and 2 by the
+    # rule of benchmarks/coop_learners.py --sweep (docs; 3-D: for_task)
     #: the robot's assumed hold stiffness of the person, N/m (the teacher's scale)
     rls_kappa: float = 100.0
     #: prior precision of the weights against a 1 N^2 per-segment teacher noise
@@ -161,6 +162,9 @@ class SessionConfig:
                 # chosen on seed 0 from {3e-3 (the 1-D value), 3.8e-5, 1e-5}: the 4-D density
                 # of eq. 21 peaks 80x higher than the 1-D task's 2-D one (docs)
                 "alpha_p": 1e-5,
+                # the rule of benchmarks/coop_learners.py --sweep on seeds 0 and 2 (docs)
+                "rls_kappa": 50.0,
+                "rls_lambda": 0.1,
                 "task": CooperativeTask(ee_start=EE_START_3D),
                 "muscles": muscle_set_3d(),
             }

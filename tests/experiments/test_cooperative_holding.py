@@ -50,6 +50,37 @@ def test_bad_configuration_raises_naming_it():
         SessionConfig(adm_mass=-0.2)
     with pytest.raises(ValueError, match="variant"):
         SessionConfig(variant="nn")
+    with pytest.raises(ValueError, match="rls_kappa"):
+        SessionConfig(rls_kappa=0.0)
+    with pytest.raises(ValueError, match="rls_lambda"):
+        SessionConfig(rls_lambda=-1.0)
+    with pytest.raises(ValueError, match="rls_settle_s"):
+        SessionConfig(rls_settle_s=1.0)  # the 1-D hold is 1 s: the window would be empty
+
+
+def test_task_error_agent_uses_the_hold_window_and_steps_once_per_segment():
+    """Condition 6's wiring: ticks from t_target + rls_settle_s to the segment's end feed the
+    learner the error to the segment's target; one step at each segment's end."""
+    from experiments.coop.learners import TaskErrorAgent
+    from experiments.coop.sim import FS, target_points
+
+    cfg = SessionConfig(n_segments=3)
+    tg = target_points(cfg)
+    ag = TaskErrorAgent(cfg, tg)
+    seg = int(round(cfg.segment_s * FS))
+    seen = []
+    observe = ag.learner.observe
+    ag.learner.observe = lambda e, s: (seen.append(np.asarray(e).copy()), observe(e, s))
+    m = np.array([0.4, 0.6, 0.5, 0.3])
+    for k in range(seg):
+        a = ag.step(k, m, 0.0, tg[1] + 0.01)  # 1 cm above the first target all along
+        np.testing.assert_allclose(a, 0.0)  # no correction before the first step
+    assert ag.learner.n_updates == 1
+    assert len(seen) == seg - int(round((cfg.move_s + cfg.rls_settle_s) * FS))
+    np.testing.assert_allclose(seen, 0.01)
+    # too high: the correction at m pushes down, by kappa_hat x 1 cm shrunk by the prior
+    shrink = (m @ m) / (m @ m + cfg.rls_lambda)
+    np.testing.assert_allclose(ag.step(seg, m, 0.0, tg[2]), -cfg.rls_kappa * 0.01 * shrink)
 
 
 def test_3d_configuration_checks_name_the_bad_setting():
