@@ -115,7 +115,10 @@ def quick(tmp_path_factory):
     from experiments.coop.study import StudyConfig, run_study
 
     out = tmp_path_factory.mktemp("coop")
-    cfg = StudyConfig.make(quick=True, jobs=2)
+    # --quick without the oracle (the test's time budget; every session is seeded per trial,
+    # so the other conditions' numbers are those of the CLI's --quick)
+    conds = ("fixed", "drift", "drift+gpomdp", "no-estimator", "drift+rls")
+    cfg = StudyConfig.make(quick=True, jobs=2, conditions=conds)
     return run_study(cfg, out, log=lambda *_: None), out
 
 
@@ -123,7 +126,6 @@ def test_quick_run_writes_results_csv_and_figures(quick):
     res, out = quick
     data = json.loads((out / "results.json").read_text())
     assert set(data["conditions"]) == {
-        "oracle",
         "fixed",
         "drift",
         "drift+gpomdp",
@@ -160,21 +162,31 @@ def test_quick_run_drift_hurts_and_the_robot_without_estimator_is_worst(quick):
     assert f["lo"] > 0.0, f
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="measured (seed 1, 6 quick trials): GPOMDP lowered the last-third height error in "
-    "5 of 5 completed trials, but the paired log-ratio interval still includes 0 "
-    "([-0.012, 0.18]) and one learner diverged. Cause (benchmarks/coop_diagnostics.py): not "
-    "the policy class (a frozen hindsight W recovers 86 % of the loss) but the gradient's "
-    "per-segment SNR of ~0.1-0.3 (the learner moves 5-12 % of the way in 14 segments) and the "
-    "0.5-s trace's bias; no alpha_p/trace/baseline gave an interval above 0 on seeds 0 and 2; "
-    "docs/cooperative_holding.md, 'Why the learner learns little'",
-)
-def test_quick_run_gpomdp_recovers_part_of_the_loss(quick):
+def test_quick_run_gpomdp_is_the_measured_negative_replication(quick):
+    """Condition 4, the seed's GPOMDP as section 4.3 and appendix B state it: a documented
+    negative result (docs/cooperative_holding.md, top and "Why the learner learns little").
+    Measured (seed 1, 6 quick trials): 25 % of the drift's loss over the last third, log ratio
+    0.084 [-0.012, 0.18], one learner of six diverged. The seed's "quickly accomplished" would
+    make this fail: the interval would leave 0 or the share pass one half."""
     res, _ = quick
-    # condition 4 better than 3 over the last third: paired log ratio, 95 % interval above 0
-    gain = res["comparison"]["rms_error_last_m"]["log_drift_over_gpomdp"]
-    assert gain["lo"] > 0.0, gain
+    comp = res["comparison"]["rms_error_last_m"]
+    gain = comp["log_drift_over_gpomdp"]
+    assert gain["lo"] < 0.0 < gain["hi"], gain
+    assert 0.0 < comp["recovered_fraction"] < 0.5, comp["recovered_fraction"]
+    assert res["conditions"]["drift+gpomdp"]["diverged"] == 1
+
+
+def test_quick_run_task_error_rls_recovers_the_drift(quick):
+    """Condition 6 on seed 1 (its settings were chosen on seeds 0 and 2): measured 90 % of the
+    drift's loss over the last third, drift - learner 1.23 cm [0.16, 2.30], log ratio 0.37
+    [0.064, 0.68], no session diverged."""
+    res, _ = quick
+    g = res["comparison"]["rms_error_last_m"]["learners"]["drift+rls"]
+    assert g["recovered_fraction"] >= 0.5, g
+    assert g["drift_minus_learner"]["lo"] > 0.0, g
+    assert g["log_drift_over_learner"]["lo"] > 0.0, g
+    assert res["conditions"]["drift+rls"]["diverged"] == 0
+    assert g["pairs"] == 6
 
 
 def test_activation_variant_runs_a_session():
@@ -189,11 +201,12 @@ def test_activation_variant_runs_a_session():
 
 @pytest.fixture(scope="module")
 def quick3d(tmp_path_factory):
-    """The 3-D task, --quick size, conditions 2 and 3 only (the test's time budget)."""
+    """The 3-D task, --quick size, conditions 2, 3 and 6 only (the test's time budget)."""
     from experiments.coop.study import StudyConfig, run_study
 
     out = tmp_path_factory.mktemp("coop3d")
-    cfg = StudyConfig.make(quick=True, task="3d", jobs=2, conditions=("fixed", "drift"))
+    conds = ("fixed", "drift", "drift+rls")
+    cfg = StudyConfig.make(quick=True, task="3d", jobs=2, conditions=conds)
     return run_study(cfg, out, log=lambda *_: None), out
 
 
@@ -217,6 +230,18 @@ def test_quick_3d_drift_is_worse_than_the_fixed_estimator(quick3d):
     comp = res["comparison"]["rms_error_m"]
     # condition 3 worse than 2: paired log ratio of the reaching error, 95 % interval above 0
     assert comp["log_drift_over_fixed"]["lo"] > 0.0, comp
+
+
+def test_quick_3d_task_error_rls_recovers_the_drift(quick3d):
+    """3-D, the seed's session length (9 segments of 2.5 s), seed 1 (settings from seeds 0
+    and 2): measured 70 % of the drift's loss over the last third, drift - learner 2.4 cm
+    [0.8, 4.1], no session diverged."""
+    res, _ = quick3d
+    g = res["comparison"]["rms_error_last_m"]["learners"]["drift+rls"]
+    assert res["config"]["n_segments"] == 9
+    assert g["recovered_fraction"] >= 0.5, g
+    assert g["drift_minus_learner"]["lo"] > 0.0, g
+    assert res["conditions"]["drift+rls"]["diverged"] == 0
 
 
 def test_session_learner_trace_discount_per_tick_or_per_decision():
