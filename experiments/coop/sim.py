@@ -490,6 +490,10 @@ def run_session(
     agent = make_agent(condition, cfg, trial_rng(seed, trial, 3), targets)
 
     sc.reset()
+    # the controller is reused between sessions of a process: forget its held damping design,
+    # or a session's first ticks depend on the session run before it (results then differed
+    # with --jobs by up to 5e-7 m)
+    ctrl.reset()
     robot = RobotLoop(sc, ctrl, cfg, carry_share=True)
     share = task.share_force * (np.array(axes) == 2)
     m_load = task.load_mass
