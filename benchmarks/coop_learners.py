@@ -225,6 +225,10 @@ def choose(table: dict, seeds: list[int], kappas, lambdas) -> tuple[float, float
                     cands.append((worst, ka, la))
     if not cands:
         return None
+    print(
+        "  eligible (worst-seed share, kappa_hat, lambda): "
+        + ", ".join(f"({c[0]:.3f}, {c[1]:g}, {c[2]:g})" for c in sorted(cands, reverse=True))
+    )
     best = max(c[0] for c in cands)
     near = [c for c in cands if c[0] >= best - 0.02]
     near.sort(key=lambda c: (c[1], -c[2]))
