@@ -169,6 +169,7 @@ def _paired_vs_drift(by: dict, metric: str, learner: str | None) -> dict | None:
         gain = p[:, 1] - p[:, 2]
         d["learners"][learner] = {
             "pairs": int(p.shape[0]),
+            "drift_minus_fixed": _interval(loss),  # the loss on this learner's own pairs
             "drift_minus_learner": _interval(gain),
             "log_drift_over_learner": _interval(np.log(p[:, 1] / p[:, 2])),
             "recovered_fraction": float(gain.mean() / loss.mean()) if loss.mean() else None,
