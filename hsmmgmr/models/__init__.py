@@ -1,5 +1,6 @@
 """Models: explicit-duration HSMM (+ online filter, GMR), GMM baseline, Gaussian conditioning,
-sEMG velocity decoders (seed 003), the GPOMDP learner (seed 002)."""
+sEMG velocity decoders (seed 003), the GPOMDP learner (seed 002, ``gpomdp``) and the task-error
+RLS beside it (``task_error``)."""
 
 from hsmmgmr.exceptions import ConvergenceWarning, NotFittedError
 from hsmmgmr.models._ffi import get_num_threads, set_num_threads

@@ -138,6 +138,10 @@ def test_quick_run_writes_results_csv_and_figures(quick):
         assert iv["lo"] <= iv["mean"] <= iv["hi"]
     for name in ("conditions.csv", "trials.csv", "learning_curve.csv"):
         assert (out / name).stat().st_size > 0
+    from experiments.coop.study import format_tables
+
+    text = format_tables(res)
+    assert "drift+rls: drift - learner" in text and "gpomdp - learner" in text
     for name in (
         "height_vs_target.png",
         "force_estimate.png",
