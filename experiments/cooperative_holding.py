@@ -42,7 +42,11 @@ def main(argv=None) -> int:
         "--segments", type=int, default=None, help="segments per session (1d: 20, 3d: 9)"
     )
     ap.add_argument(
-        "--jobs", type=int, default=1, help="worker processes (default 1; 0: one per CPU core)"
+        "--jobs",
+        type=int,
+        default=None,
+        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
+        "process pool, 0 for Ray); the results are the same for every value",
     )
     ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 9) segments")
     ap.add_argument(
@@ -53,7 +57,11 @@ def main(argv=None) -> int:
         "filter (sec. 4.4)",
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    from experiments import executor as engines
+
+    engines.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.jobs = engines.default_jobs(args)
     if args.out is None:
         args.out = "results/cooperative" + ("_3d" if args.task == "3d" else "")
     try:
@@ -69,7 +77,11 @@ def main(argv=None) -> int:
         )
     except ValueError as exc:
         ap.error(str(exc))
-    results = run_study(cfg, args.out)
+    ex = engines.from_args(args, ap)  # the warm start too (JAX's compilation cache)
+    try:
+        results = run_study(cfg, args.out, executor=ex)
+    finally:
+        ex.close()
     print()
     print(format_tables(results))
     print()

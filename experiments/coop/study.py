@@ -106,25 +106,28 @@ def _n_jobs(cfg: StudyConfig) -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def run_jobs(cfg: StudyConfig, log=print) -> list[dict]:
-    """Every (condition, trial) session; logs kept for trial 0."""
+def run_jobs(cfg: StudyConfig, log=print, executor=None) -> list[dict]:
+    """Every (condition, trial) session, in job order whatever the executor
+    (:mod:`experiments.executor`; default: an in-process run for ``jobs = 1``, else this
+    machine's process pool of ``cfg.jobs`` workers); logs kept for trial 0."""
+    from experiments.executor import make_executor
+
     scfg = cfg.session()
     jobs = [(c, i, cfg.seed, scfg, i == 0) for i in range(cfg.trials) for c in cfg.conditions]
-    n = _n_jobs(cfg)
+    ex = executor if executor is not None else make_executor("process", _n_jobs(cfg))
     t0 = time.perf_counter()
     out = []
-    if n <= 1:
-        for j in jobs:
-            out.append(_job(j))
+    try:
+        tasks = [ex.submit(_job, j) for j in jobs]
+        for t in tasks:
+            out.append(t.result())
             _report(out[-1], len(out), len(jobs), t0, log)
-        return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as ex:
-        for r in ex.map(_job, jobs):
-            out.append(r)
-            _report(r, len(out), len(jobs), t0, log)
+    except BaseException:
+        ex.stop(wait=False)
+        raise
+    finally:
+        if executor is None:
+            ex.close()
     return out
 
 
@@ -345,12 +348,14 @@ def _jsonable(x):
     return x
 
 
-def run_study(cfg: StudyConfig, out_dir, log=print) -> dict:
-    """Run, summarise and write everything; returns the results dictionary."""
+def run_study(cfg: StudyConfig, out_dir, log=print, executor=None) -> dict:
+    """Run, summarise and write everything; returns the results dictionary. ``executor``:
+    where the sessions run (:mod:`experiments.executor`; default: :func:`run_jobs`'s); the
+    same results on every one."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    runs = run_jobs(cfg, log)
+    runs = run_jobs(cfg, log, executor)
     t_run = time.perf_counter() - t0
     results = summarise_study(cfg, runs)
     results["config"] = {
@@ -361,7 +366,8 @@ def run_study(cfg: StudyConfig, out_dir, log=print) -> dict:
         "variant": cfg.variant,
         "conditions": list(cfg.conditions),
         "session": cfg.session().to_dict(),
-        "jobs": _n_jobs(cfg),
+        "jobs": _n_jobs(cfg) if executor is None else executor.n_workers,
+        "executor": "process" if executor is None else executor.name,
     }
     sim_s = sum(r["sim_s"] for r in runs)
     results["timings"] = {

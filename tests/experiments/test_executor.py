@@ -388,3 +388,31 @@ def test_sweep_grid_resume_and_interrupt(tmp_path):
         assert (part / cell / "results.json").stat().st_mtime_ns == stamp
     assert _cells(part) == ref
     assert (part / "cells.csv").read_text() == (full / "cells.csv").read_text()
+
+
+@pytest.mark.slow
+def test_ray_cluster_gives_the_results_of_one_process_cooperative_holding(tmp_path, ray_cluster):
+    """The cooperative-holding study on the seam: a --quick run (2 trials, 4 segments) on the
+    real 2-CPU Ray cluster gives the results.json and tables of one process, less how it ran
+    (its ``config`` records the executor and the worker count) and the wall times."""
+    args = ("--trials", "2", "--segments", "4")
+    mod = "experiments.cooperative_holding"
+    ref = _study(tmp_path / "process1", "--jobs", "1", *args, module=mod)
+    res = _study(
+        tmp_path / "ray", "--executor", "ray", "--address", ray_cluster, *args, module=mod
+    )
+    assert res["config"]["executor"] == "ray" and res["config"]["jobs"] == 2
+    assert ref["config"]["executor"] == "process" and ref["config"]["jobs"] == 1
+
+    def same(r):
+        out = {k: v for k, v in r.items() if k not in ("timings", "config")}
+        out["config"] = {c: v for c, v in r["config"].items() if c not in ("jobs", "executor")}
+        for cond in out["conditions"].values():  # a session's wall time is run-only
+            for row in cond.get("rows", []):
+                row.pop("wall_s", None)
+        return out
+
+    assert same(res) == same(ref)
+    for table in ("conditions.csv", "learning_curve.csv"):  # trials.csv has the wall times
+        ray_table = (tmp_path / "ray" / table).read_text()
+        assert ray_table == (tmp_path / "process1" / table).read_text(), table
