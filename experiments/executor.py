@@ -312,10 +312,15 @@ class ProcessExecutor:
         return list(done)
 
     def stop(self, wait: bool = True) -> None:
+        # the pending futures are cancelled here, one by one, and the pool is then shut down
+        # without cancel_futures: on CPython 3.11 shutdown(wait=True, cancel_futures=True)
+        # right after a Ctrl-C hung in one of two full CI runs of the Ctrl-C test ("waiting for
+        # the running rollouts", never returning; not reproduced in 10 runs alone): a suspected
+        # race inside the pool's manager thread, not proven
         for f in self._futures:
             f.cancel()
         if wait:
-            self._ex.shutdown(wait=True, cancel_futures=True)
+            self._ex.shutdown(wait=True)
         else:
             self._terminate()
 
@@ -331,7 +336,9 @@ class ProcessExecutor:
             p.join(timeout=5)
 
     def close(self) -> None:
-        self._ex.shutdown(wait=True, cancel_futures=True)
+        for f in self._futures:
+            f.cancel()
+        self._ex.shutdown(wait=True)
         self._dir.cleanup()
 
 
