@@ -1110,14 +1110,9 @@ def main_for(task: str, argv=None) -> int:
         help="comma-separated seeds, pooled with paired exact tests (default 0,1)",
     )
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (default 20)")
-    ap.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="workers for the seeds' trainings and the rollouts (0: one per CPU core, or every "
-        "CPU of the Ray cluster; default 1 for the process pool, 0 for Ray); the results are "
-        "the same for every value",
-    )
+    from experiments import executor as engines
+
+    engines.add_jobs_argument(ap, "workers for the seeds' trainings and the rollouts")
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 demos, 2 trials)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--no-sweep", action="store_true", help="skip condition 1's gain sweep")
@@ -1128,8 +1123,6 @@ def main_for(task: str, argv=None) -> int:
         help="what the velocity model learns: the command reconstructed from the demos "
         "(auto/equilibrium, default) or the measured angles (ablation, docs/experiments.md)",
     )
-    from experiments import executor as engines
-
     engines.add_arguments(ap)
     args = ap.parse_args(argv)
     if args.trials is not None and args.trials < 1:

@@ -41,13 +41,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--segments", type=int, default=None, help="segments per session (1d: 20, 3d: 9)"
     )
-    ap.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
-        "process pool, 0 for Ray); the results are the same for every value",
-    )
+    from experiments import executor as engines
+
+    engines.add_jobs_argument(ap)
     ap.add_argument("--quick", action="store_true", help="6 trials of 14 (3d: 9) segments")
     ap.add_argument(
         "--variant",
@@ -57,8 +53,6 @@ def main(argv=None) -> int:
         "filter (sec. 4.4)",
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    from experiments import executor as engines
-
     engines.add_arguments(ap)
     args = ap.parse_args(argv)
     args.jobs = engines.default_jobs(args)

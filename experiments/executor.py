@@ -543,6 +543,17 @@ def make_executor(
     raise ValueError(f"--executor must be one of {ENGINES}, got {name!r}")
 
 
+def add_jobs_argument(ap, what: str = "workers") -> None:
+    """Every study's ``--jobs`` (read by :func:`default_jobs`)."""
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help=f"{what} (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
+        "process pool, 0 for Ray); the results are the same for every value",
+    )
+
+
 def add_arguments(ap) -> None:
     """The executor's and the warm start's options of every study's command line."""
     g = ap.add_argument_group("where the work runs")

@@ -442,13 +442,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/emg_reach", help="output folder")
     ap.add_argument("--seed", type=int, default=3, help="random seed (default 3)")
     ap.add_argument("--trials", type=int, default=None, help="targets per condition (30)")
-    ap.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
-        "process pool, 0 for Ray); the results are the same for every value",
-    )
+    from experiments import executor as engines
+
+    engines.add_jobs_argument(ap)
     ap.add_argument("--quick", action="store_true", help="smoke-size run (2 targets, 30 s each)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument(
@@ -459,8 +455,6 @@ def main(argv=None) -> int:
         "default) or fixed (--fixed-threshold for all)",
     )
     ap.add_argument("--fixed-threshold", type=float, default=0.5, help="for --threshold-rule fixed")
-    from experiments import executor as engines
-
     engines.add_arguments(ap)
     args = ap.parse_args(argv)
     args.jobs = engines.default_jobs(args)

@@ -573,17 +573,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/teleimpedance", help="output folder")
     ap.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
     ap.add_argument("--trials", type=int, default=None, help="trials per condition (default 48)")
-    ap.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="workers (0: one per CPU core, or every CPU of the Ray cluster; default 1 for the "
-        "process pool, 0 for Ray); the results are the same for every value",
-    )
-    ap.add_argument("--quick", action="store_true", help="8 trials (two per scenario)")
-    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     from experiments import executor as engines
 
+    engines.add_jobs_argument(ap)
+    ap.add_argument("--quick", action="store_true", help="8 trials (two per scenario)")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     engines.add_arguments(ap)
     args = ap.parse_args(argv)
     args.jobs = engines.default_jobs(args)
