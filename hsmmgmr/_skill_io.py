@@ -54,11 +54,12 @@ _ARRAYS = (
     "offset_max",
     "lead_range_per_state",
     "lead_mean_per_state",
+    "evidence_weight",
     "windows",
     "reference",
 )
 #: arrays added to version 2 later: a file without them is read with a derived value
-_OPTIONAL = ("lead_mean_per_state",)
+_OPTIONAL = ("lead_mean_per_state", "evidence_weight")
 _V1_FIELDS = ("init", "trans", "dur_mean", "dur_var", "means", "covs")
 
 
@@ -213,6 +214,10 @@ def read_skill(cls: type, path: str | Path) -> Any:
             )
         if "lead_mean_per_state" not in z.files:  # older files: the midpoint of the range
             sk.lead_mean_per_state_ = 0.5 * sk.lead_range_per_state_.sum(axis=0)
+        # older files: the plain filter, as their "lqt" reproduction ran (the training
+        # sequences the rule needs are not in the file)
+        ew = z["evidence_weight"] if "evidence_weight" in z.files else 1.0
+        sk.evidence_weight_ = float(ew)
         for key in ("motion", "stiffness"):
             f = f"var_floor_{key}"
             setattr(sk, f + "_", np.array(z[f]) if f in z.files else None)

@@ -26,6 +26,7 @@ from hsmmgmr.data import check_stiffness
 from hsmmgmr.demo_stiffness import stiffness_from_emg
 from hsmmgmr.exceptions import NotFittedError
 from hsmmgmr.models import HSMM
+from hsmmgmr.models.tracking import default_evidence_weight
 from hsmmgmr.preprocess import motion_window, phase_variance, resample_uniform, training_data
 from hsmmgmr.robots.equilibrium import equilibrium_reference
 
@@ -390,6 +391,9 @@ class Skill:
                     lead_n[i] += ei.shape[0]
         self.lead_range_per_state_ = np.stack([lead_lo, lead_hi])
         self.lead_mean_per_state_ = lead_sum / np.maximum(lead_n, 1.0)[:, None]
+        # the tracker's evidence weight: the effective-sample-size rule on the positions the
+        # filter reads (hsmmgmr.models.tracking.default_evidence_weight)
+        self.evidence_weight_ = default_evidence_weight(self.motion_model_, z1, q_dims)
         self.final_state_ = int(np.bincount(ends).argmax())
         self.duration_ = float(self.durations_.mean())
         return self
@@ -625,7 +629,8 @@ class Skill:
         """Model 1's receding-horizon tracker as the ``"lqt"`` policies run it
         (:meth:`hsmmgmr.models.HSMM.online_tracker` on ``[q, dq]`` with step ``dt_``, the
         position targets shifted by ``lead_mean_per_state_``, the prediction stopped at
-        ``final_state_``; H and R by the model's rule when None)."""
+        ``final_state_``, the filter's evidence weighted by ``evidence_weight_``; H and R by the
+        model's rule when None)."""
         self.check_fitted()
         return self.motion_model_.online_tracker(
             self.q_dims,
@@ -635,6 +640,7 @@ class Skill:
             control_cost=control_cost,
             position_offsets=self.lead_mean_per_state_,
             final_state=self.final_state_,
+            evidence_weight=self.evidence_weight_,
         )
 
     # ------------------------------------------------------------------ persistence

@@ -83,9 +83,32 @@ def test_save_load_keeps_the_reproduction_and_lead(skill, tmp_path):
     sk2 = Skill.load(p)
     assert sk2.reproduction == "lqt"
     np.testing.assert_array_equal(sk2.lead_mean_per_state_, skill.lead_mean_per_state_)
+    assert sk2.evidence_weight_ == skill.evidence_weight_
+    assert sk2.motion_tracker().evidence_weight == skill.evidence_weight_
     a = reproduce_kinematic(skill, skill.q_start_, duration=1.0)
     b = reproduce_kinematic(sk2, skill.q_start_, duration=1.0)
     np.testing.assert_array_equal(a["q"], b["q"])
+
+
+def test_the_skill_weighs_the_evidence_by_its_rule(skill, tmp_path):
+    """evidence_weight_ is the effective-sample-size rule on the motion model's training
+    positions (smooth demonstrations: well below 1); a skill file written before it existed
+    reads as the plain filter (1.0), as its "lqt" ran then."""
+    from hsmmgmr.models.tracking import default_evidence_weight
+
+    times, qs, ks = _demos()
+    dt, z1, _ = skill.prepare(times, qs, ks)
+    # windows_ in s: samples a..b-1 (Skill.fit_arrays)
+    cut = [(round(a / dt), round(b / dt) + 1) for a, b in skill.windows_]
+    z1 = [z[a:b] for z, (a, b) in zip(z1, cut, strict=True)]
+    beta = default_evidence_weight(skill.motion_model_, z1, np.asarray(skill.q_dims))
+    assert skill.evidence_weight_ == pytest.approx(beta, rel=1e-12)
+    assert 0.0 < skill.evidence_weight_ < 0.5
+    p = skill.save(tmp_path / "s.npz")
+    with np.load(p) as z:
+        old = {k: z[k] for k in z.files if k != "evidence_weight"}
+    np.savez(tmp_path / "old.npz", **old)
+    assert Skill.load(tmp_path / "old.npz").evidence_weight_ == 1.0
 
 
 def test_cli_reproduce_with_lqt(skill, tmp_path, capsys):

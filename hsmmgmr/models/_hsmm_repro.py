@@ -66,6 +66,7 @@ class _Reproduction:
         control_cost: ArrayLike | float | None = None,
         position_offsets: ArrayLike | None = None,
         final_state: int | None = None,
+        evidence_weight: float = 1.0,
     ) -> OnlineTracker:
         """Receding-horizon LQT of the predicted state sequence: ``tr.step(x, v=None) ->
         (x_next, v_next)`` (docs/method.md §4, :class:`hsmmgmr.models.tracking.OnlineTracker`).
@@ -81,6 +82,9 @@ class _Reproduction:
         position_offsets : optional (K, d) added to the states' position means.
         final_state : the state the demonstrations end in (its transitions are not followed
             in the prediction); None: follow every transition.
+        evidence_weight : beta in [0, 1], the power of the emission densities in the filter
+            (1: the plain filter; :func:`.tracking.default_evidence_weight` gives the
+            effective-sample-size rule from the training sequences, which the skills use).
         """
         self._check_fitted()
         return OnlineTracker(
@@ -92,6 +96,7 @@ class _Reproduction:
             control_cost=control_cost,
             position_offsets=position_offsets,
             final_state=final_state,
+            evidence_weight=evidence_weight,
         )
 
     def regress(

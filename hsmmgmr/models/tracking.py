@@ -16,6 +16,7 @@ The rule for the horizon and the control cost when they are not given (:func:`de
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,7 +29,14 @@ from hsmmgmr.models.online import HSMMFilter, _finite_input
 if TYPE_CHECKING:
     from hsmmgmr.models.hsmm import HSMM
 
-__all__ = ["OnlineTracker", "default_control_cost", "default_horizon", "expected_durations"]
+__all__ = [
+    "OnlineTracker",
+    "default_control_cost",
+    "default_evidence_weight",
+    "default_horizon",
+    "expected_durations",
+    "integrated_autocorrelation_time",
+]
 
 
 def expected_durations(model: HSMM) -> np.ndarray:
@@ -66,6 +74,84 @@ def default_control_cost(
     return 0.5 * (R + R.T)
 
 
+def integrated_autocorrelation_time(segments: Sequence[np.ndarray]) -> float:
+    """tau_int [samples] of standardised residuals pooled over segments (Geyer 1992's initial
+    positive sequence estimator).
+
+    ``rho_k`` is the lag-k autocorrelation pooled over every within-segment pair (each
+    segment's residuals are taken as they are, not re-centred: a demonstration's persistent
+    offset from a state's mean is exactly the correlation being measured);
+    ``tau_int = -1 + 2 sum_{m<=M} (rho_2m + rho_2m+1)`` up to the last ``M`` whose pair sum is
+    positive. For an AR(1) sequence of coefficient phi it tends to ``(1 + phi) / (1 - phi)``.
+
+    Parameters
+    ----------
+    segments : (n_s, d) arrays of residuals (at least one with two or more rows).
+
+    Returns
+    -------
+    tau_int >= 1 when the residuals are positively correlated; 1 for independent ones.
+    """
+    segs = [np.asarray(r, dtype=np.float64) for r in segments]
+    segs = [r.reshape(len(r), -1) for r in segs if len(r) > 0]
+    if not segs or max(len(r) for r in segs) < 2:
+        raise ValueError("segments: need at least one segment with two or more samples")
+    n_max = max(len(r) for r in segs)
+    num = np.zeros(n_max)
+    cnt = np.zeros(n_max)
+    for r in segs:
+        n = len(r)
+        # all lags of one segment at once: sum_t r_t . r_{t+k}, summed over the dims
+        full = sum(np.correlate(r[:, j], r[:, j], mode="full")[n - 1 :] for j in range(r.shape[1]))
+        num[:n] += full
+        cnt[:n] += (n - np.arange(n)) * r.shape[1]
+    if not num[0] > 0:
+        raise ValueError("segments: the residuals are all zero (no variance to correlate)")
+    rho = (num / np.maximum(cnt, 1.0)) / (num[0] / cnt[0])
+    tau = -1.0
+    for m in range((n_max + 1) // 2):
+        k = 2 * m
+        pair = rho[k] + (rho[k + 1] if k + 1 < n_max else 0.0)
+        if pair <= 0.0:
+            break
+        tau += 2.0 * pair
+    return float(tau)
+
+
+def default_evidence_weight(
+    model: HSMM, sequences: Sequence[np.ndarray], pos_dims: np.ndarray
+) -> float:
+    """beta in (0, 1]: the weight of the position evidence in the tracker's filter, ``1 /
+    tau_int`` of the training sequences' whitened position residuals inside their decoded
+    segments (:func:`integrated_autocorrelation_time`), capped at 1.
+
+    Why: the HSMM's emission model takes the samples inside a segment as independent, so its
+    filter counts the same information once per sample. A demonstration stays offset from a
+    state's mean for the whole segment (on the studies' skills the residuals' lag-40
+    correlation is about 0.5), and at 100 Hz the position evidence then outweighs the duration
+    model by two orders of magnitude: in closed loop the plan follows the belief, the arm
+    follows the plan, and the belief stays in a state until d_max (docs/models.md, "The
+    evidence weight"). Raising each emission density to ``1 / tau_int`` is the composite
+    likelihood's effective-sample-size correction: the evidence of ``tau_int`` correlated
+    samples counts as much as one independent one.
+
+    Parameters
+    ----------
+    model : the fitted HSMM. sequences : its training sequences, (T_m, D) arrays.
+    pos_dims : the columns the filter reads.
+    """
+    p = model.params_
+    dims = np.asarray(pos_dims)
+    res = []
+    for x in sequences:
+        x = np.asarray(x, dtype=np.float64)
+        seg = model.decode(x, dims)
+        for s, a, n in zip(seg.states, seg.starts, seg.durations, strict=True):
+            L = np.linalg.cholesky(p.covs[s][np.ix_(dims, dims)])
+            res.append(np.linalg.solve(L, (x[a : a + n][:, dims] - p.means[s, dims]).T).T)
+    return float(min(1.0, 1.0 / integrated_autocorrelation_time(res)))
+
+
 class OnlineTracker:
     """Receding-horizon LQT of an HSMM's predicted state sequence, one tick per sample.
 
@@ -88,12 +174,16 @@ class OnlineTracker:
         filter's most likely state has become it (after another state was) the plan stays on
         its Gaussian (``reached_final_``), instead of wandering into the states its row points
         to.
+    evidence_weight : beta in [0, 1], the power of the emission densities in the filter's step
+        (1: the filter as it is; 0: the duration model alone; the skills use
+        :func:`default_evidence_weight`).
 
     Attributes
     ----------
     filter : the :class:`HSMMFilter` on ``pos_dims`` (its ``recursion.backend`` says which
         kernel runs).
-    horizon : H. control_cost : (d, d) R. A, B : the double integrator of step ``dt``.
+    horizon : H. control_cost : (d, d) R. evidence_weight : beta. A, B : the double
+    integrator of step ``dt``.
     compiled : whether the Riccati recursion runs compiled (the model's backend is the
         compiled kernel) or as :func:`hsmmgmr.models.lqt.lqt_riccati`.
     h_ : (K,) filtered state of the last step; occupancy_ : (H, K) its prediction;
@@ -112,6 +202,7 @@ class OnlineTracker:
         control_cost: ArrayLike | float | None = None,
         position_offsets: ArrayLike | None = None,
         final_state: int | None = None,
+        evidence_weight: float = 1.0,
     ) -> None:
         pos_dims = np.asarray(pos_dims)
         vel_dims = np.asarray(vel_dims)
@@ -169,6 +260,14 @@ class OnlineTracker:
                 f"final_state must be a state index in 0..{K - 1} or None, got {final_state!r}"
             )
         self.final_state = None if final_state is None else int(final_state)
+        if isinstance(evidence_weight, bool) or not isinstance(
+            evidence_weight, int | float | np.floating | np.integer
+        ) or not 0.0 <= float(evidence_weight) <= 1.0:
+            raise ValueError(
+                f"evidence_weight must be a number in [0, 1] (1: the plain filter), got "
+                f"{evidence_weight!r}"
+            )
+        self.evidence_weight = float(evidence_weight)
         self.n_pos = d
         self.dt = dt
         self.horizon = int(horizon)
@@ -232,7 +331,9 @@ class OnlineTracker:
         else:
             vv = self._v if v is None else self._vector(v, "v")
             xi0 = np.concatenate([x, vv])
-        self.h_ = self.filter.step(x)
+        lb = self.filter.log_emissions(x)
+        # beta = 1 multiplies by 1.0 exactly: the plain filter's step
+        self.h_ = self.filter.advance(self.evidence_weight * lb)
         f = self.final_state
         if f is not None:
             # reached when f becomes the most likely state after another one was: a start in

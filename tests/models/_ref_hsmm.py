@@ -143,12 +143,13 @@ def log_survival(lp):
     return np.array([[logsumexp(row[d:]) for d in range(row.size)] for row in lp])
 
 
-def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
-    """(T, K) ``P(s_t = i | x_1..x_t)`` by enumerating right-censored segmentations of 1..t."""
+def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max, beta=1.0):
+    """(T, K) ``P(s_t = i | x_1..x_t)`` by enumerating right-censored segmentations of 1..t;
+    ``beta``: every emission density raised to that power."""
     x = np.atleast_2d(x)
     T = x.shape[0]
     K = len(pi)
-    lb = log_emissions(x, means, covs)
+    lb = beta * log_emissions(x, means, covs)
     lp = duration_log_pmf(mu_d, var_d, d_max)
     ls = log_survival(lp)
     with np.errstate(divide="ignore"):
@@ -164,17 +165,20 @@ def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
     return out
 
 
-def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max, final_state=None):
+def brute_force_predicted(
+    x, n, pi, A, mu_d, var_d, means, covs, d_max, final_state=None, beta=1.0
+):
     """(n, K) ``P(s_{t+tau} = i | x_1..x_t)``, tau = 1..n, t = len(x) (0 rows: from the start),
     by enumerating every segmentation of 1..t+tau whose last segment is still running at t+tau
     (weight S(d)); samples after t carry no observation (log-emission 0). ``final_state``: a
-    segment of that state ending after t has no successor (such segmentations weigh 0)."""
+    segment of that state ending after t has no successor (such segmentations weigh 0);
+    ``beta``: the observed emission densities raised to that power."""
     x = np.atleast_2d(x)
     T = x.shape[0]
     K = len(pi)
     lb = np.zeros((T + n, K))
     if T:
-        lb[:T] = log_emissions(x, means, covs)
+        lb[:T] = beta * log_emissions(x, means, covs)
     lp = duration_log_pmf(mu_d, var_d, d_max)
     ls = log_survival(lp)
     with np.errstate(divide="ignore"):

@@ -4,13 +4,28 @@ reference, the dense least-squares LQT), its rules for H and R, and its errors."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from hsmmgmr.models import FilterLostError, OnlineTracker
+from hsmmgmr.models import HSMM, FilterLostError, HSMMParams, OnlineTracker
 from hsmmgmr.models.lqt import double_integrator, lqt_lstsq, mixture_reference
-from hsmmgmr.models.tracking import default_control_cost, default_horizon
-from tests.models._ref_hsmm import BACKENDS, random_sampling_model
+from hsmmgmr.models.tracking import (
+    default_control_cost,
+    default_evidence_weight,
+    default_horizon,
+    integrated_autocorrelation_time,
+)
+from tests.models._ref_hsmm import (
+    BACKENDS,
+    brute_force_filtered,
+    brute_force_predicted,
+    random_params,
+    random_sampling_model,
+)
+
+LETTERS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "2Dletters"
 
 
 def _model(seed=4, K=5, d=2, d_max=30):
@@ -153,3 +168,76 @@ def test_lost_filter_raises_and_reset_recovers():
     tr.reset()
     xn, vn = tr.step([0.0])
     assert np.all(np.isfinite(xn)) and np.all(np.isfinite(vn))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("beta", [0.0, 0.3, 1.0])
+def test_evidence_weight_is_the_tempered_filter(beta, backend):
+    """With evidence weight beta the tracker's belief and prediction are those of the HSMM
+    whose emission densities are raised to beta: equal to the enumeration of segmentations with
+    ``beta log N`` (1e-9); beta = 0 is the duration model alone, beta = 1 the plain filter."""
+    K, D, d_max, T, n = 3, 2, 4, 5, 3
+    rng = np.random.default_rng(11)
+    par = random_params(rng, K, 2 * D, d_max)
+    m = HSMM.from_params(HSMMParams(*par), d_max)
+    m.backend = backend
+    tr = m.online_tracker([0, 1], [2, 3], 0.1, horizon=n, evidence_weight=beta)
+    assert tr.evidence_weight == beta
+    x = rng.normal(0, 1, (T, D))
+    pos = [par[0], par[1], par[2], par[3], par[4][:, :D], par[5][:, :D, :D]]
+    ref_h = brute_force_filtered(x, *pos, d_max, beta=beta)
+    for t in range(T):
+        tr.step(x[t])
+        np.testing.assert_allclose(tr.h_, ref_h[t], rtol=1e-9, atol=1e-12)
+        ref_p = brute_force_predicted(x[: t + 1], n, *pos, d_max, beta=beta)
+        np.testing.assert_allclose(tr.occupancy_, ref_p, rtol=1e-9, atol=1e-12)
+    if beta == 1.0:  # bit for bit the plain filter
+        f = m.filter([0, 1])
+        for t in range(T):
+            h = f.step(x[t])
+        np.testing.assert_array_equal(tr.h_, h)
+
+
+def test_integrated_autocorrelation_time_of_ar1():
+    """tau_int of AR(1) residuals tends to (1 + phi) / (1 - phi): 19 for phi = 0.9 and 1 for
+    independent samples (40 segments of 2000 samples in 2 dims: a few % statistical error),
+    whatever the segments' lengths; a 0.9 sequence cut into 50-sample segments counts only
+    within-segment pairs, so its estimate drops (the pairs across a cut are not counted)."""
+    rng = np.random.default_rng(0)
+
+    def ar1(phi, n, d=2):
+        e = rng.normal(0, 1, (n, d))
+        x = np.empty_like(e)
+        x[0] = e[0] / np.sqrt(1 - phi**2)
+        for t in range(1, n):
+            x[t] = phi * x[t - 1] + e[t]
+        return x
+
+    long = [ar1(0.9, 2000) for _ in range(40)]
+    assert integrated_autocorrelation_time(long) == pytest.approx(19.0, rel=0.08)
+    white = [rng.normal(0, 1, (2000, 2)) for _ in range(40)]
+    assert integrated_autocorrelation_time(white) == pytest.approx(1.0, abs=0.05)
+    mixed = [ar1(0.9, n) for n in (3000, 500, 1500) * 10]
+    assert integrated_autocorrelation_time(mixed) == pytest.approx(19.0, rel=0.1)
+    with pytest.raises(ValueError, match="two or more"):
+        integrated_autocorrelation_time([np.zeros((1, 2))])
+    with pytest.raises(ValueError, match="all zero"):
+        integrated_autocorrelation_time([np.zeros((5, 2))])
+
+
+def test_default_evidence_weight_sampled_and_real():
+    """The rule gives about 1 on sequences sampled from the model itself (independent emissions
+    inside segments) and far less on the real 2Dletters demonstrations, whose positions stay
+    offset from a state's mean for the whole segment."""
+    m = _model(K=5, d=2, d_max=30)
+    data, _ = m.sample(30, rng=5, length=200)
+    beta = default_evidence_weight(m, data, np.array([0, 1]))
+    assert 0.85 <= beta <= 1.0
+    if not LETTERS.is_dir():
+        pytest.fail(f"{LETTERS}: the 2Dletters data (../shared/data) is missing")
+    from benchmarks.letters import fit_hsmm, load_letter
+
+    train = load_letter("C", LETTERS)[:-1]
+    mc = fit_hsmm(train, 30, 1e-6)
+    beta_c = default_evidence_weight(mc, train, np.array([0, 1]))
+    assert 0.0 < beta_c < 0.1
