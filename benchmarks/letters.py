@@ -29,7 +29,9 @@ distance.
 
 Tracking (``lqt``): the HSMM's online tracker (``m.online_tracker([0, 1], [2, 3], DT)``, H and R
 by its rule, docs/models.md): ``x_{t+1}`` is the planned position one step ahead, re-planned
-from ``x_{t+1}`` (perfect tracking of the plan; the tracker's own velocity).
+from ``x_{t+1}`` (perfect tracking of the plan; the tracker's own velocity). ``lqt_ess``: the
+same with the filter's evidence weighted as the skills weigh it
+(:func:`hsmmgmr.models.tracking.default_evidence_weight` of the training letters).
 
 Pushed (``*_push`` rows): the same closed loops with ``PUSH_STEP`` added to ``x`` after each of
 ``PUSH_STEPS`` steps from 30 % of the motion on (a hand pushing the pen sideways); the DMP is
@@ -120,11 +122,15 @@ def final_state(m, train) -> int:
     return int(np.bincount(ends).argmax())
 
 
-def track(m, x0, n: int, push: bool = False, final: int | None = None) -> np.ndarray:
+def track(
+    m, x0, n: int, push: bool = False, final: int | None = None, evidence_weight: float = 1.0
+) -> np.ndarray:
     """(n, 2) path of the HSMM's online tracker (H and R by its rule, the prediction stopped at
     ``final``, :func:`final_state`): ``x_{t+1}`` is the plan's next position from ``x_t``;
     ``push`` as :func:`integrate`."""
-    tr = m.online_tracker([0, 1], [2, 3], DT, final_state=final)
+    tr = m.online_tracker(
+        [0, 1], [2, 3], DT, final_state=final, evidence_weight=evidence_weight
+    )
     path = np.empty((n, len(x0)))
     x = np.array(x0, dtype=np.float64)
     for t in range(n):
@@ -217,7 +223,14 @@ def open_loop(m, train, test) -> dict:
 
 
 def closed_loop(
-    m, gmm, dmp, test, contracting: bool = False, push: bool = False, final: int | None = None
+    m,
+    gmm,
+    dmp,
+    test,
+    contracting: bool = False,
+    push: bool = False,
+    final: int | None = None,
+    evidence_weight: float = 1.0,
 ) -> dict:
     """Reproduced paths (HSMM online regressor, HSMM tracker, time-free GMR, DMP) and their
     metrics; ``contracting``: the HSMM's gains projected
@@ -228,6 +241,7 @@ def closed_loop(
     paths = {
         "hsmm": integrate(r.step, x0, T, push=push),
         "lqt": track(m, x0, T, push=push, final=final),
+        "lqt_ess": track(m, x0, T, push=push, final=final, evidence_weight=evidence_weight),
         "gmr": integrate(lambda x: gmm.predict(x[None], [0, 1], [2, 3])[0], x0, T, push=push),
         "dmp": dmp[0].rollout(dmp[1], y0=x0),  # goal: the mean training goal (dmp.goal_)
     }
@@ -247,17 +261,24 @@ def evaluate_letter(name: str, data=DATA, n_iter: int = N_ITER, tol: float = TOL
     row["fit_s"] = time.perf_counter() - t0
     row.update(open_loop(m, train, test))
     gmm, dmp = fit_gmm(train), fit_dmp(train)
+    from hsmmgmr.models.tracking import default_evidence_weight
+
     fin = final_state(m, train)
-    row.update(closed_loop(m, gmm, dmp, test, final=fin))
+    beta = default_evidence_weight(m, train, np.array([0, 1]))
+    row["evidence_weight"] = beta
+    row.update(closed_loop(m, gmm, dmp, test, final=fin, evidence_weight=beta))
     # contracting gains (the robot skill's default) on the same model
     cl = closed_loop(m, gmm, dmp, test, contracting=True)
     row["rmse_c"] = rmse(m.regress(test[:, :2], [0, 1], [2, 3], contracting=True), test[:, 2:])
     row["dtw_hsmm_c"], row["end_hsmm_c"] = cl["dtw_hsmm"], cl["end_hsmm"]
     # pushed sideways: the plain and contracting fields, the tracker, time-free GMR
     for c, tag in ((False, ""), (True, "_c")):
-        cl = closed_loop(m, gmm, dmp, test, contracting=c, push=True, final=fin)
+        cl = closed_loop(
+            m, gmm, dmp, test, contracting=c, push=True, final=fin, evidence_weight=beta
+        )
         row[f"dtw_hsmm{tag}_push"], row[f"end_hsmm{tag}_push"] = cl["dtw_hsmm"], cl["end_hsmm"]
     row["dtw_lqt_push"], row["end_lqt_push"] = cl["dtw_lqt"], cl["end_lqt"]
+    row["dtw_lqt_ess_push"], row["end_lqt_ess_push"] = cl["dtw_lqt_ess"], cl["end_lqt_ess"]
     row["dtw_gmr_push"], row["end_gmr_push"] = cl["dtw_gmr"], cl["end_gmr"]
     # the same with the skill's variance floor (every column), and on the positions only
     for floor, tag in (("all", "floor"), ("inputs", "floorx")):
@@ -282,6 +303,7 @@ COLS = [
     "dtw_hsmm_floorx",
     "dtw_hsmm_c",
     "dtw_lqt",
+    "dtw_lqt_ess",
     "dtw_gmr",
     "dtw_dmp",
     "end_hsmm",
@@ -289,15 +311,18 @@ COLS = [
     "end_hsmm_floorx",
     "end_hsmm_c",
     "end_lqt",
+    "end_lqt_ess",
     "end_gmr",
     "end_dmp",
     "dtw_hsmm_push",
     "dtw_hsmm_c_push",
     "dtw_lqt_push",
+    "dtw_lqt_ess_push",
     "dtw_gmr_push",
     "end_hsmm_push",
     "end_hsmm_c_push",
     "end_lqt_push",
+    "end_lqt_ess_push",
     "end_gmr_push",
 ]
 
@@ -327,6 +352,8 @@ def main(argv=None) -> int:
     med = {c: float(np.median([r[c] for r in rows])) for c in COLS}
     print(f"{'mean':>22} " + " ".join(f"{means[c]:9.3f}" for c in COLS))
     print(f"{'median':>22} " + " ".join(f"{med[c]:9.3f}" for c in COLS))
+    ew = [r["evidence_weight"] for r in rows]
+    print(f"evidence weight of lqt_ess (the skills' rule): {min(ew):.4f}-{max(ew):.4f}")
     s2 = np.sqrt(2.0)
     print(
         "mean velocity RMSE per component (Euclidean / sqrt 2, the unit of the issue's "
@@ -343,6 +370,7 @@ def main(argv=None) -> int:
         "dtw HSMM < DMP": sum(r["dtw_hsmm"] < r["dtw_dmp"] for r in rows),
         "dtw LQT < DMP": sum(r["dtw_lqt"] < r["dtw_dmp"] for r in rows),
         "end LQT < DMP": sum(r["end_lqt"] < r["end_dmp"] for r in rows),
+        "dtw LQT-ess < DMP": sum(r["dtw_lqt_ess"] < r["dtw_dmp"] for r in rows),
         "end HSMM < DMP": sum(r["end_hsmm"] < r["end_dmp"] for r in rows),
         "rmse < base": sum(r["rmse"] < r["rmse_base"] for r in rows),
     }
