@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
+from hsmmgmr._skill_fit import fit_inputs, var_floor_for
 from hsmmgmr._skill_io import FORMAT, VERSION, read_skill, write_skill
 from hsmmgmr.data import check_stiffness
 from hsmmgmr.demo_stiffness import stiffness_from_emg
@@ -290,7 +291,7 @@ class Skill:
             (self.n_states_motion, z1, "motion [q, dq]", "motion"),
             (self.n_states_stiffness, z2, "stiffness [q, k]", "stiffness"),
         ):
-            floor = self._floor_for(key, z)
+            floor = var_floor_for(self.var_floor, key, z)
             floors[key] = floor
             if progress is not None:
                 progress(f"training the {name} HSMM: K={K}, {len(z)} demos, dt={dt:g} s")
@@ -435,71 +436,9 @@ class Skill:
         -------
         self
         """
-        if len(demos) == 0:
-            raise ValueError("no demonstrations given")
-        if calibration is not None and not hasattr(calibration, "to_dict"):
-            raise ValueError(
-                "calibration must be an hsmmgmr.emg.calibration.Calibration (or None), got "
-                f"{type(calibration).__name__}"
-            )
-        if stiffness is None:
-            ks = []
-            for m, d in enumerate(demos):
-                if getattr(d, "k", None) is None:
-                    src = getattr(d, "path", None) or f"demo {m}"
-                    n = int(np.shape(d.q)[1])
-                    raise ValueError(
-                        f"{src}: has no stiffness columns k1..k{n}; add them or derive "
-                        "stiffness from its EMG (--stiffness-from-emg)"
-                    )
-                ks.append(d.k)
-        else:
-            if len(stiffness) != len(demos):
-                raise ValueError(f"got {len(stiffness)} stiffness arrays for {len(demos)} demos")
-            ks = list(stiffness)
-        # a stiffness <= 0 drags the learned profile down and is commanded as such
-        for m, (d, k) in enumerate(zip(demos, ks, strict=True)):
-            check_stiffness(k, getattr(d, "path", None) or f"demo {m}")
-        if reference not in ("auto", "measured", "equilibrium"):
-            raise ValueError(
-                f"reference must be 'auto', 'measured' or 'equilibrium', got {reference!r}"
-            )
-        has_force = all(getattr(d, "force", None) is not None for d in demos)
-        if reference == "equilibrium" and not has_force:
-            m = next(i for i, d in enumerate(demos) if getattr(d, "force", None) is None)
-            src = getattr(demos[m], "path", None) or f"demo {m}"
-            raise ValueError(
-                f"{src}: no force columns fx, fy, fz; reference='equilibrium' needs them"
-            )
-        q_refs = None
-        if robot is not None:
-            n = int(np.shape(demos[0].q)[1])
-            if robot.n_joints != n:
-                raise ValueError(
-                    f"the demonstrations have {n} joints, the robot model ({robot.source}) has "
-                    f"{robot.n_joints}"
-                )
-            jacobian = robot.jacobian if jacobian is None else jacobian
-            mass_matrix = robot.mass_matrix if mass_matrix is None else mass_matrix
-        auto_eq = has_force and jacobian is not None
-        if reference == "equilibrium" or (reference == "auto" and auto_eq):
-            if jacobian is None:
-                raise ValueError(
-                    "the equilibrium reference needs the robot model: pass robot= (e.g. "
-                    "hsmmgmr.robots.model.panda_model() or RobotModel.from_urdf(...)) or "
-                    "jacobian=, or use reference='measured'"
-                )
-            q_refs = []
-            for m, (d, k) in enumerate(zip(demos, ks, strict=True)):
-                dq = d.dq if d.dq is not None else np.gradient(d.q, d.time, axis=0)
-                try:
-                    q_refs.append(
-                        equilibrium_reference(
-                            d.time, d.q, dq, k, d.force, jacobian, mass_matrix, damping
-                        )
-                    )
-                except ValueError as exc:
-                    raise ValueError(f"{d.path or f'demo {m}'}: {exc}") from None
+        ks, q_refs = fit_inputs(
+            demos, stiffness, reference, jacobian, mass_matrix, damping, calibration, robot
+        )
         self.fit_arrays([d.time for d in demos], [d.q for d in demos], ks, progress, q_refs=q_refs)
         self.calibration_ = calibration
         return self
@@ -508,30 +447,6 @@ class Skill:
     def lead_per_state_(self) -> np.ndarray:
         """(K_motion, J) largest ``|q_ref - q|`` in each state (from the signed range)."""
         return np.max(np.abs(self.lead_range_per_state_), axis=0)
-
-    def _floor_for(self, key: str, z: list[np.ndarray]):
-        vf = self.var_floor
-        if isinstance(vf, dict):
-            vf = vf.get(key)
-        if vf is None:
-            return None
-        if isinstance(vf, str):
-            if vf != "auto":
-                raise ValueError(
-                    f"var_floor must be 'auto', None, a number or an array, got {vf!r}"
-                )
-            if len(z) < 2:
-                return None  # one demonstration: no across-demonstration spread to measure
-            # Every column. The floor on the inputs (q) makes a new execution's measured
-            # angles explainable (Mahalanobis distance); the floor on the outputs also
-            # shrinks the cross-covariance's share in Sigma_yq Sigma_qq^-1 along directions the
-            # demonstrations never varied in, which is what keeps the closed loop from running
-            # away (box study: mean excursion 3.9 cm with every column floored, 6.5 cm with the
-            # inputs only; 2Dletters closed loop: DTW 0.77 vs 0.79). The price is a smoother
-            # regressed profile in open loop (2Dletters velocity RMSE 9.21 vs 8.71;
-            # docs/models.md, docs/experiments.md).
-            return phase_variance(z)
-        return np.broadcast_to(np.asarray(vf, dtype=np.float64), (z[0].shape[1],)).copy()
 
     # ------------------------------------------------------------------ helpers
     def check_fitted(self) -> None:
