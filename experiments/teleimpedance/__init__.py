@@ -16,9 +16,10 @@ its temporal state forced to "stable". Every modelling choice and its reason:
 
 Modules: :mod:`.robot` (task, path, policy), :mod:`.operator` (plans, EMG, calibration),
 :mod:`.commands` (conditions), :mod:`.metrics`, :mod:`.study` (jobs, statistics, outputs,
-command line), :mod:`.figures`.
+command line), :mod:`.checks` (the creep and estimator checks), :mod:`.figures`.
 """
 
+from experiments.teleimpedance.checks import creep_check, estimator_check
 from experiments.teleimpedance.commands import (
     CONDITIONS,
     CONSTANT,
@@ -97,8 +98,6 @@ from experiments.teleimpedance.study import (
     SENSITIVITY,
     Config,
     build_jobs,
-    creep_check,
-    estimator_check,
     format_table,
     main,
     paired_comparisons,
