@@ -38,6 +38,7 @@ import mujoco
 import numpy as np
 
 import experiments.conditions as C
+import experiments.paper.study as S
 import hsmmgmr.models._em as E
 import hsmmgmr.robots.rollout as R
 from hsmmgmr.robots.controller import ImpedanceController
@@ -90,14 +91,14 @@ def _patch() -> None:
 
     E.EMMonitor.record = record
 
-    orig_config = C.paper_config
+    orig_config = S.paper_config
 
     def paper_config(*a, **k):
         cfg = orig_config(*a, **k)
         cfg.n_iter = OLD_N_ITER
         return cfg
 
-    C.paper_config = paper_config
+    S.paper_config = paper_config  # where main_for looks it up
 
 
 def _seed(row: dict) -> str:

@@ -293,7 +293,7 @@ def test_interrupt_in_process_keeps_the_finished_rollouts(monkeypatch):
             "log": None,
         }
 
-    monkeypatch.setattr(conditions, "_run_job", fake_job)
+    monkeypatch.setattr("experiments.paper.trials._run_job", fake_job)  # _run_jobs' module
     jobs = [{"condition": c} for c in ("1", "2a", "3", "4")]
     with pytest.raises(conditions.StudyInterrupted) as info:
         conditions._run_jobs(jobs, {}, 1, time.perf_counter())
