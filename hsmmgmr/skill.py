@@ -143,6 +143,9 @@ class Skill:
     lead_mean_per_state_ : (K_motion, J) mean signed ``q_ref - q`` over the samples of each
         state (0 for ``"measured"``): the tracking reproduction's position target is the
         state's mean angle plus this lead (the lead that makes the contact force).
+    evidence_weight_ : float in (0, 1], the power of the emission densities in the tracking
+        reproduction's filter: 1 / tau_int of the training angles' residuals inside their
+        segments (:func:`hsmmgmr.models.tracking.default_evidence_weight`; docs/models.md).
     windows_ : (M, 2) kept time window of each demonstration [s from its first sample].
     var_floor_motion_, var_floor_stiffness_ : the floors used ((2J,) arrays or None).
     log_likelihood_motion_, log_likelihood_stiffness_ : final training log-likelihoods.
