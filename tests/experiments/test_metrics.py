@@ -179,10 +179,7 @@ def test_dtw_paths_batch_equals_one_pair_at_a_time(impl, monkeypatch):
         dtw_paths(a, [bs[0], bs[1][:, :2]])
 
 
-@pytest.mark.skipif(
-    __import__("hsmmgmr.metrics", fromlist=["backend"]).backend() != "compiled",
-    reason="the compiled DTW (hsmmgmr._dtw) is not built",
-)
+@pytest.mark.usefixtures("dtw_kernel")
 @pytest.mark.parametrize("seed", range(6))
 def test_compiled_dtw_equals_the_numpy_one(seed):
     """Same paths, ties included (coarse grid values), 1 to 7 channels, lengths 1 to 90."""

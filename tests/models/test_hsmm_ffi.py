@@ -10,7 +10,8 @@ parameters. EM with the extension is monotone and follows the JAX trajectory.
 
 The extension is required here: a checkout whose build silently failed must not pass by
 skipping. ``HSMMGMR_DISABLE_FFI=1`` (the pure-JAX fallback, also exercised below in a
-subprocess) is the only way to skip these tests.
+subprocess) or ``HSMMGMR_NO_EXTENSION=1`` (nothing built) is the only way to skip these tests
+(tests/_kernels.py).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from hsmmgmr.models import HSMM, HSMMParams, _ffi
 from hsmmgmr.models import _hsmm_filter as filt
 from hsmmgmr.models import _hsmm_ops as ops
 from hsmmgmr.models._jax import x64
+from tests import _kernels
 from tests.models._ref_hsmm import (
     brute_force_filtered,
     brute_force_loglik,
@@ -39,18 +41,13 @@ from tests.models._ref_hsmm import (
 )
 
 RTOL = 1e-12
-DISABLED = os.environ.get("HSMMGMR_DISABLE_FFI", "") not in ("", "0")
 
 
 @pytest.fixture
 def ffi_built():
-    """Skip under HSMMGMR_DISABLE_FFI=1, else fail when the extension does not load."""
-    if DISABLED:
-        pytest.skip("HSMMGMR_DISABLE_FFI is set: pure-JAX fallback run")
-    if not _ffi.available():
-        pytest.fail(
-            f"{_ffi.reason()} (set HSMMGMR_DISABLE_FFI=1 to run the suite without the extension)"
-        )
+    """Skip under HSMMGMR_DISABLE_FFI=1 (or HSMMGMR_NO_EXTENSION=1), else fail when the
+    extension does not load (tests/_kernels.py)."""
+    _kernels.require("hsmm")
 
 
 def assert_rel(got, ref, what: str, rtol: float = RTOL):
@@ -373,7 +370,8 @@ except ValueError as exc:
         )
         assert res.returncode == 0, res.stderr
         outs.append(res.stdout.strip())
-    assert outs[0] == ("True 2 2" if _ffi.available() else outs[0])
+    if not _kernels.excused("hsmm"):  # the subprocess loads the kernel: its threads are 2
+        assert outs[0] == "True 2 2"
     assert outs[1].startswith("ValueError HSMMGMR_NUM_THREADS='two'")
 
 

@@ -134,10 +134,7 @@ def test_mixture_reference_is_moment_matching():
     np.testing.assert_allclose(cov1[0], covs[2], atol=1e-14)
 
 
-@pytest.mark.skipif(
-    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-    reason="the compiled HSMM kernel is not built",
-)
+@pytest.mark.usefixtures("hsmm_kernel")
 @pytest.mark.parametrize("n_m_H", [(2, 1, 1), (4, 2, 6), (6, 3, 15), (14, 7, 40)])
 def test_compiled_riccati_equals_numpy(n_m_H):
     """The kernel's lqt_first (the tracker's compiled tick) = lqt_riccati's first control
@@ -160,10 +157,7 @@ def test_compiled_riccati_equals_numpy(n_m_H):
         _ffi.kernel().lqt_first(A, B, mu, Q, -np.eye(2), xi0, np.empty(2))
 
 
-@pytest.mark.skipif(
-    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-    reason="the compiled HSMM kernel is not built",
-)
+@pytest.mark.usefixtures("hsmm_kernel")
 def test_compiled_spd_inverse_equals_numpy():
     """The kernel's Cholesky inverses (the tracker's precisions) = numpy.linalg.inv (1e-12
     relative to the inverse's size), symmetric; a matrix that is not PD is named."""

@@ -19,9 +19,9 @@ from hsmmgmr.robots.panda import Panda
 from hsmmgmr.robots.perturbation import HoldPerturbation
 from hsmmgmr.robots.rollout import rollout
 from hsmmgmr.robots.scenes import BoxTask, ButtonTask, make_scene
+from tests import _kernels
 
 K = np.array([80, 80, 80, 60, 30, 20, 10.0])
-DISABLED = os.environ.get("HSMMGMR_DISABLE_LOOP", "") not in ("", "0")
 FIELDS = ("q", "dq", "q_cmd", "tau", "contact_force", "ee_pos")
 
 
@@ -32,10 +32,9 @@ def panda():
 
 @pytest.fixture
 def compiled():
-    """Skip under HSMMGMR_DISABLE_LOOP=1, else fail when the compiled loop is not active."""
-    if DISABLED:
-        pytest.skip("HSMMGMR_DISABLE_LOOP is set: Python-loop run")
-    assert _fastloop.available(), _fastloop.status()
+    """Skip under HSMMGMR_DISABLE_LOOP=1 (or HSMMGMR_NO_EXTENSION=1), else fail when the
+    compiled loop is not active (tests/_kernels.py)."""
+    _kernels.require("loop")
 
 
 def _numpy_gain_torque(G, err, h, lo, hi):
