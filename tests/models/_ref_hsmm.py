@@ -17,6 +17,11 @@
   sums them per state of the last segment: ``P(s_t = i | x_1..x_t)`` from the definition.
 * :func:`brute_force_predicted` does the same for segmentations of 1..t+tau whose emissions
   are those of x_1..x_t only: ``P(s_{t+tau} = i | x_1..x_t)`` (the predicted occupancy).
+* :func:`brute_force_censored_loglik` sums the segmentations of :func:`brute_force_filtered`
+  over every state of the last one: ``log p(x_1..x_t)``, the online filter's accumulated
+  log-normaliser.
+* :func:`naive_log_norm` is the same ``log p(x_1..x_t)`` from :func:`naive_forward`'s
+  survival-weighted log-space recursion (no enumeration: long sequences).
 """
 
 from __future__ import annotations
@@ -30,17 +35,11 @@ from jax import lax
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
-# the kernel backends a test runs on: "ffi" only where the compiled kernel is built
-BACKENDS = [
-    "jax",
-    pytest.param(
-        "ffi",
-        marks=pytest.mark.skipif(
-            not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-            reason="the compiled HSMM kernel is not built",
-        ),
-    ),
-]
+from tests._kernels import skip_if_excused
+
+# the kernel backends a test runs on: "ffi" always, skipped only under the switch that runs
+# the suite without the compiled kernel (tests/_kernels.py); a missing kernel without it fails
+BACKENDS = ["jax", pytest.param("ffi", marks=skip_if_excused("hsmm"))]
 
 
 def duration_log_pmf(mu, var, d_max):
@@ -105,9 +104,10 @@ def brute_force_loglik(x, pi, A, mu_d, var_d, means, covs, d_max):
     return logsumexp(terms)
 
 
-def naive_forward(x, pi, A, mu_d, var_d, means, covs, d_max, survival=False):
+def naive_forward(x, pi, A, mu_d, var_d, means, covs, d_max, survival=False, log_norm=False):
     """Normalised segment-end alpha_t (T, K) of method.md §4, or with ``survival`` the
-    filtered state probabilities h_t (emissions given on the columns of x)."""
+    filtered state probabilities h_t (emissions given on the columns of x); with
+    ``survival`` and ``log_norm`` the (T,) log of their normaliser, ``log p(x_1..x_t)``."""
     x = np.atleast_2d(x)
     T = x.shape[0]
     K = len(pi)
@@ -135,7 +135,16 @@ def naive_forward(x, pi, A, mu_d, var_d, means, covs, d_max, survival=False):
         for i in range(K):
             log_start[t, i] = logsumexp([log_alpha[t, j] + lA[j, i] for j in range(K)])
     la = log_h[1:] if survival else log_alpha[1:]
+    if log_norm:
+        if not survival:
+            raise ValueError("log_norm needs survival=True (the segment-end alpha is not it)")
+        return logsumexp(la, axis=1)
     return np.exp(la - logsumexp(la, axis=1, keepdims=True))
+
+
+def naive_log_norm(x, pi, A, mu_d, var_d, means, covs, d_max):
+    """(T,) ``log p(x_1..x_t)`` from the survival-weighted recursion of :func:`naive_forward`."""
+    return naive_forward(x, pi, A, mu_d, var_d, means, covs, d_max, survival=True, log_norm=True)
 
 
 def log_survival(lp):
@@ -143,8 +152,10 @@ def log_survival(lp):
     return np.array([[logsumexp(row[d:]) for d in range(row.size)] for row in lp])
 
 
-def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
-    """(T, K) ``P(s_t = i | x_1..x_t)`` by enumerating right-censored segmentations of 1..t."""
+def _censored_log_joint(x, pi, A, mu_d, var_d, means, covs, d_max):
+    """(T, K) ``log p(x_1..x_t, s_t = i)``: the log of the sum over every right-censored
+    segmentation of 1..t (completed segments weighed by the pmf, the running last one, of state
+    i, by the survival ``S(d)``)."""
     x = np.atleast_2d(x)
     T = x.shape[0]
     K = len(pi)
@@ -153,15 +164,27 @@ def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
     ls = log_survival(lp)
     with np.errstate(divide="ignore"):
         lpi, lA = np.log(pi), np.log(A)
-    out = np.zeros((T, K))
+    out = np.full((T, K), -np.inf)
     for t in range(1, T + 1):
         terms = [[] for _ in range(K)]
         for st, du in _segmentations(t, K, d_max):
             # completed segments: pmf; the running (last) one: survival
             terms[st[-1]].append(_segmentation_logp(st, du, lpi, lA, lb, lp, ls))
-        row = np.array([logsumexp(tt) if tt else -np.inf for tt in terms])
-        out[t - 1] = np.exp(row - logsumexp(row))
+        out[t - 1] = [logsumexp(tt) if tt else -np.inf for tt in terms]
     return out
+
+
+def brute_force_filtered(x, pi, A, mu_d, var_d, means, covs, d_max):
+    """(T, K) ``P(s_t = i | x_1..x_t)`` by enumerating right-censored segmentations of 1..t."""
+    rows = _censored_log_joint(x, pi, A, mu_d, var_d, means, covs, d_max)
+    return np.exp(rows - logsumexp(rows, axis=1, keepdims=True))
+
+
+def brute_force_censored_loglik(x, pi, A, mu_d, var_d, means, covs, d_max):
+    """(T,) ``log p(x_1..x_t)``, t = 1..T: the log of the sum over every right-censored
+    segmentation of 1..t (what an online filter has seen at t: the last segment may go on)."""
+    rows = _censored_log_joint(x, pi, A, mu_d, var_d, means, covs, d_max)
+    return logsumexp(rows, axis=1)
 
 
 def brute_force_predicted(x, n, pi, A, mu_d, var_d, means, covs, d_max, final_state=None):

@@ -6,6 +6,8 @@ several random parameter draws and several sequence lengths through the same jit
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -15,14 +17,24 @@ from hsmmgmr.models._jax import x64
 from hsmmgmr.models.hsmm import _pad
 from tests.models._ref_hsmm import (
     BACKENDS,
+    brute_force_censored_loglik,
     brute_force_filtered,
     brute_force_loglik,
     forward_scan,
     naive_forward,
+    naive_log_norm,
     naive_posteriors,
     random_params,
     random_sampling_model,
 )
+
+#: log_norm_ against its references: |got - ref| <= LOG_NORM_RTOL * max(1, |ref|). Measured
+#: on both backends: at most 3.2 eps = 7e-16 of max(1, |log p|) over the 20 draws of the
+#: brute-force test, 4.4 eps = 1e-15 at T = 400 (|log p| = 1182). Each step adds one rounded
+#: log-normaliser, so the error grows like eps * sum_t |ell_t| (= eps * |log p| when the ell_t
+#: share a sign): 1e-14 leaves a factor 10 for longer sequences and other BLAS. Below
+#: |log p| = 1 the bound is absolute: 1e-14 in log p is a relative error of 1e-14 in p itself.
+LOG_NORM_RTOL = 1e-14
 
 CONFIGS = [  # (K, D, d_max)
     (1, 1, 3),
@@ -216,8 +228,51 @@ def test_filter_step_equals_forward_whole_trajectory(backend):
     f.reset()
     hs2 = np.array([f.step(xt[dims]) for xt in x])  # restricted rows
     assert np.max(np.abs(hs2 - h)) < 1e-12
-    # log_norm_ accumulates log p(x_{1:t}) of the filter
-    assert np.isfinite(f.log_norm_)
+    # log_norm_ accumulates log p(x_{1:t}): the survival-weighted log-space recursion of
+    # method.md §4 on the marginals of dims (no enumeration at T = 400), to LOG_NORM_RTOL
+    ref = _long_log_norm()
+    assert abs(f.log_norm_ - ref[-1]) <= LOG_NORM_RTOL * max(1.0, abs(ref[-1]))
+    f.reset()
+    got = np.array([(f.step(xt), f.log_norm_)[1] for xt in x])
+    assert np.all(np.abs(got - ref) <= LOG_NORM_RTOL * np.maximum(1.0, np.abs(ref)))
+
+
+@functools.cache
+def _long_log_norm() -> np.ndarray:
+    """(400,) log p(x_1..x_t) of the long test's model and sequence on dims [1, 3], from
+    naive_log_norm (computed once for both backends: ~1 s)."""
+    m = random_sampling_model(np.random.default_rng(8), 5, 4, 60, (10, 50), (4, 60))
+    x = m.sample(1, rng=0, length=400)[0][0]
+    dims = [1, 3]
+    p = m.params_
+    marg = (np.asarray(p.means)[:, dims], np.asarray(p.covs)[:, dims][:, :, dims])
+    pi, A, mu_d, var_d = (np.asarray(a) for a in (p.init, p.trans, p.dur_mean, p.dur_var))
+    return naive_log_norm(x[:, dims], pi, A, mu_d, var_d, *marg, m.max_duration_)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("K,D,d_max,T", [(2, 1, 3, 7), (3, 2, 4, 6), (2, 2, 6, 8), (3, 1, 5, 8)])
+def test_filter_log_norm_equals_the_brute_force_right_censored_sum(K, D, d_max, T, backend):
+    """After t steps the online filter's log_norm_ is log p(x_1..x_t): the log of the sum, over
+    every right-censored segmentation of 1..t (the last segment still running, weighed by the
+    survival S(d)), of its probability. Every t, 5 parameter draws per shape, on each backend,
+    to LOG_NORM_RTOL = 1e-14 (measured <= 7e-16, see LOG_NORM_RTOL); the enumeration is also
+    the naive §4 recursion's log-normaliser (a check of the two references)."""
+    rng = np.random.default_rng(1000 + 100 * K + 10 * D + d_max)
+    for _ in range(5):
+        par = random_params(rng, K, D, d_max)
+        m = HSMM.from_params(HSMMParams(*par), d_max)
+        m.backend = backend
+        x = rng.normal(0, 1, (T, D))
+        ref = brute_force_censored_loglik(x, *par, d_max)
+        np.testing.assert_allclose(naive_log_norm(x, *par, d_max), ref, rtol=1e-14)
+        f = m.filter(list(range(D)))
+        assert f.recursion.backend == backend
+        got = np.array([(f.step(xt), f.log_norm_)[1] for xt in x])
+        err = np.abs(got - ref) / np.maximum(1.0, np.abs(ref))
+        assert err.max() <= LOG_NORM_RTOL, (err.max(), got, ref)
+        # it is NOT the log-likelihood of sequences that end at t (method.md §3)
+        assert abs(got[-1] - brute_force_loglik(x, *par, d_max)) > 1e-6
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -246,10 +301,7 @@ def test_filter_pickled_mid_sequence_continues_exactly(backend):
     np.testing.assert_array_equal(g2.step(x[150]), rest_f[0])  # untouched by g's steps
 
 
-@pytest.mark.skipif(
-    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-    reason="the compiled HSMM kernel is not built",
-)
+@pytest.mark.usefixtures("hsmm_kernel")
 @pytest.mark.parametrize("K,dims,outs", [(5, [0, 2], [1, 3]), (8, [1, 2, 3], [0])])
 def test_compiled_regressor_tick_equals_the_numpy_tick(K, dims, outs):
     """OnlineRegressor.step on the compiled backend (densities, ForwardStep and eq. 20 in one
@@ -299,10 +351,7 @@ def test_compiled_regressor_tick_equals_the_numpy_tick(K, dims, outs):
     np.testing.assert_allclose(a.step(x[40].astype(np.float32)), j.step(x[40]), atol=1e-5)
 
 
-@pytest.mark.skipif(
-    not __import__("hsmmgmr.models._ffi", fromlist=["available"]).available(),
-    reason="the compiled HSMM kernel is not built",
-)
+@pytest.mark.usefixtures("hsmm_kernel")
 def test_compiled_forward_is_the_online_path_and_follows_parameter_changes():
     """backend "ffi": forward(x) runs the online filter's densities and ForwardStep over the
     sequence in one call; it equals the batch JAX pass (1e-12, T = 400, d_max > block) and its
