@@ -1,5 +1,7 @@
 """Cooperative-holding scene and person model (seed 002, section 3.3)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -112,8 +114,17 @@ def test_drift_is_seeded_and_zero_without_drift():
     d2 = Drift.draw(np.random.default_rng(5))
     assert d1 == d2
     assert np.all(np.abs(d1.gain_delta) <= 0.3)
+    # the drift clock s(t) = 1 - exp(-(t_gap + t) / tau), evaluated in closed form (no time
+    # stepping, so no discretisation error: only the rounding of exp and of 1 - x, a few ulp
+    # of s ~ 0.49, i.e. ~1e-16; 4 ulp allowed). The task starts t_gap = 120 s after the
+    # calibration with tau = 180 s: s(0) = 1 - exp(-2/3) = 0.48658...
+    assert (d1.t_gap, d1.tau) == (120.0, 180.0)
     s = float(d1.level(0.0))
-    assert 0.4 < s < 0.6  # 120 s after calibration with tau = 180 s: 1 - exp(-2/3)
+    tol = 4 * np.spacing(0.5)
+    assert abs(s - (1.0 - math.exp(-2.0 / 3.0))) <= tol
+    t = np.array([0.0, 60.0, 240.0])
+    np.testing.assert_allclose(d1.level(t), -np.expm1(-(120.0 + t) / 180.0), rtol=0, atol=tol)
+    assert abs(float(d1.level(60.0)) - (1.0 - math.exp(-1.0))) <= tol  # one time constant
     none = Drift.none()
     np.testing.assert_allclose(none.gains(s), 1.0)
     X = none.mixing(s, 0.1)
