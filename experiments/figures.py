@@ -14,8 +14,9 @@
   condition codes.
 
 Trials are numbered from 0, as in the console, ``results.json`` and the CSV tables. Every
-panel with more than one kind of line has its own legend; condition 4 is drawn dashed over
-condition 3 (the two often coincide), the ``-hold``/``-low`` variants dotted/dash-dotted.
+legend lies outside the panels' data (tests/experiments/test_figures.py checks the bounding
+boxes): figs. 6, 7 and 9 draw the same lines in every panel and have one legend below them,
+figs. 8 and 10 one per row right of the force panel, the success rates one right of the bars.
 - ``scene.png``: an offscreen render of the scene (skipped with a note when no GL backend).
 """
 
@@ -91,7 +92,9 @@ def joint_angle_figure(task: str, n_joints: int, refs, ex3, fig_no: str = "6"):
         ax.set_title(f"joint {j + 1}", fontsize=10)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("rad")
-        ax.legend(fontsize=6)
+    # every panel draws the same three kinds of line: one legend, below the panels (outside
+    # the data of all of them)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=3)
     _title(fig, f"{task}: demonstrated and commanded joint angles, trial 0 (fig. {fig_no})")
     return fig
 
@@ -121,7 +124,8 @@ def stiffness_figure(task: str, refs, examples, joints, fig_no: str = "7"):
         a2.set_xlabel("t [s]")
         for a in (a1, a2):
             a.set_ylabel(f"k{jj + 1} [Nm/rad]")
-            a.legend(fontsize=8)
+    # the same lines in every panel: one legend, below the panels (outside their data)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=4)
     _title(
         fig,
         f"{task}: demonstrated (from sEMG) and commanded stiffness, trial 0, joint"
