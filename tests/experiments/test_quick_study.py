@@ -181,17 +181,76 @@ def test_jobs_2_gives_the_results_of_jobs_1(button_runs):
 
 @pytest.mark.slow
 def test_box_quick(tmp_path):
+    """The box's --quick run (2 demonstrations, 2 trials, small models; ~10 s) as a user runs
+    it: the files, tables and printed rows agree (check_consistency), and the results say
+    what the box study claims. Bounds from the task's geometry (BoxTask): the box starts
+    0.15 m before a target window 0.10 m wide on y; half that window (5 cm, also the study's
+    own "beyond 5 cm" excursion flag) is the tolerance the task grants the box's end."""
+    from hsmmgmr.robots.tasks import BoxTask
+
     proc = run_study("experiments.box_push", tmp_path, "--no-figures")
     res = check_consistency(tmp_path, proc.stdout)
     assert res["task"] == "box"
     check_commanded_stiffness(res)
+    st, conds = res["settings"], res["conditions"]
+    assert st["quick"] is True and st["n_demos"] == 2 and st["trials"] == 2
+    # files: the tables, the skill and its demonstrations; no figure with --no-figures
+    for f in ("results.json", "table_conditions.csv", "table_trials.csv", "skill.npz"):
+        assert (tmp_path / f).stat().st_size > 100, f
+    demos = sorted(p.name for p in (tmp_path / "demos").glob("*.csv"))
+    assert demos == ["calibration_mvc.csv", "calibration_rest.csv", "demo_00.csv", "demo_01.csv"]
+    assert not list(tmp_path.glob("*.png")) and not res.get("figures")
+    # success rates: fractions of the counts, inside their Wilson interval, inside [0, 1]
+    for name, c in conds.items():
+        lo, hi = c["success_ci95"]
+        assert 0.0 <= lo <= c["success_rate"] <= hi <= 1.0, name
+        assert c["successes"] == round(c["success_rate"] * c["trials"]), name
+    # the paper's box claim: the proposed method (3) pushes the box into the window (at least
+    # one of the two trials, so that a rounding flip of one trial on another machine, which
+    # the box's sliding contact can produce, does not decide it)
+    assert conds["3"]["successes"] >= 1
+    assert re.search(r"^\s+3\s+2\s+\S+\s+\[\S+ \S+\]\s+yes\s", proc.stdout, re.M)
+    task = BoxTask()
+    half_window = 0.5 * (task.target_y[1] - task.target_y[0])
+    assert half_window == pytest.approx(0.05)
+    demo_peak = res["demonstrations"]["peak_force_max_n"]
+    for name, c in conds.items():
+        for key in ("rmse_position_m", "rmse_force_n", "rmse_stiffness_nm_per_rad"):
+            assert math.isfinite(c[key]) and c[key] > 0, (name, key)
+        # the force error is smaller than the demonstrated force itself
+        assert c["rmse_force_n"] < demo_peak, name
+        # the excursion flag counts the trials beyond 5 cm of every demonstrated position
+        beyond = sum(t["max_excursion_m"] > 0.05 for t in c["per_trial"])
+        assert c["trials_beyond_5cm"] == beyond, name
+        if c["successes"] == c["trials"]:
+            # a condition that pushed the box home every time followed the demonstrations
+            # along y within the window's tolerance
+            assert c["rmse_position_m"] < half_window, name
+    # the learned stiffness profiles follow the demonstrated stiffness more closely than the
+    # constant mean stiffness does (joint 4, absolute time)
+    k_const = conds["const"]["rmse_stiffness_nm_per_rad"]
+    for name in ("2a", "2b", "3"):
+        assert conds[name]["rmse_stiffness_nm_per_rad"] < k_const, name
+    # the paired table: every test names two conditions that ran, its rates are theirs, its
+    # per-seed rows are the study's seeds; with 2 paired trials no difference can replicate
+    # (the exact McNemar p of at most 2 discordant pairs is >= 0.5)
+    tests = res["paired_tests"]
+    assert {("3", "2a"), ("3", "2b"), ("3", "const")} <= {(t["a"], t["b"]) for t in tests}
+    for t in tests:
+        assert t["key"] == "success" and t["a"] in conds and t["b"] in conds
+        assert t["rate_a"] == pytest.approx(conds[t["a"]]["success_rate"], rel=REL)
+        assert t["rate_b"] == pytest.approx(conds[t["b"]]["success_rate"], rel=REL)
+        assert [r["seed"] for r in t["per_seed"]] == st["seeds"]
+        assert 0 <= t["a_only"] + t["b_only"] <= st["trials"] * len(st["seeds"])
+        assert 0.5 <= t["p"] <= 1.0 and t["replicates"] is False
+        if t["a_only"] == t["b_only"] == 0:
+            assert t["p"] == 1.0
     # table II: the paper's value printed beside condition 3's own RMSE, and only there
     table2 = proc.stdout.split("Table II")[1]
     row3 = next(ln for ln in table2.splitlines() if re.match(r"^\s+3\s", ln))
     ours = float(row3.split()[1])
-    assert ours == pytest.approx(res["conditions"]["3"]["rmse_position_m"], abs=5e-5)
+    assert ours == pytest.approx(conds["3"]["rmse_position_m"], abs=5e-5)
     assert re.search(r"\|\s+0\.0156 ", row3) and "0.0156" not in table2.replace(row3, "")
-    assert math.isfinite(res["conditions"]["3"]["rmse_force_n"])
 
 
 def test_cli_arguments(capsys):
