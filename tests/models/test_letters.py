@@ -55,18 +55,27 @@ def test_velocity_rmse_all_letters(rows):
     """Mean over the 26 letters of the held-out velocity RMSE.
 
     Units: the issue's reference numbers are per-component RMSEs (sqrt of the mean over samples
-    AND the 2 components, = Euclidean RMSE / sqrt 2): the time-indexed mean-velocity baseline,
-    which involves no model, is 14.149 Euclidean = 10.005 per component (issue: 10.01).
+    AND the 2 components, = Euclidean RMSE / sqrt 2). The time-indexed mean-velocity baseline
+    involves no model: recomputed here from the .mat files (the sample-wise mean training
+    velocity against the held-out one), it is the benchmark's to 1e-12 and the issue's
+    reference 10.01 to its last digit (measured 10.0047 per component, 14.149 Euclidean; the
+    issue's value came from another implementation of the protocol, so not to its rounding).
     Measured (per component): HSMM 8.631 (issue: 8.65), the same models weighed by the old
-    segment-end alpha 10.284 (issue: 10.51), baseline 10.005; Euclidean 12.206 / 14.543 /
-    14.149. Asserted: below pbdlib-python's 8.70 (issue's number; our margin 0.07 = 0.8 %),
-    below the baseline, and the filtered h better than the segment-end alpha by more than 1.0
-    (measured 1.65). The HSMM beats the baseline on 20 of 26 letters (not asserted).
+    segment-end alpha 10.284 (issue: 10.51). Asserted: below pbdlib-python's 8.70 (issue's
+    number; our margin 0.07 = 0.8 %), below the baseline, and the filtered h better than the
+    segment-end alpha by more than 1.0 (measured 1.65). The HSMM beats the baseline on 20 of
+    26 letters (not asserted).
     """
     hsmm = _mean(rows, "rmse") / SQRT2
     base = _mean(rows, "rmse_base") / SQRT2
     alpha = _mean(rows, "rmse_alpha") / SQRT2
-    assert base == pytest.approx(10.005, abs=1e-3)  # no model involved: data and protocol
+    per_letter = []
+    for L in LETTERS:
+        demos = load_letter(L)
+        v_mean = np.mean([z[:, 2:] for z in demos[:-1]], axis=0)
+        per_letter.append(np.sqrt(np.mean(np.sum((v_mean - demos[-1][:, 2:]) ** 2, axis=1))))
+    assert base == pytest.approx(float(np.mean(per_letter)) / SQRT2, rel=1e-12)
+    assert abs(base - 10.01) < 0.01  # the issue's reference, to its last digit
     assert hsmm < 8.70
     assert hsmm < base
     assert alpha - hsmm > 1.0
@@ -136,50 +145,81 @@ def test_skill_floor_closed_loop_beats_time_free_gmr(rows):
         assert _mean(rows, f"rmse_{tag}") < _mean(rows, "rmse_base"), tag
 
 
-def test_closed_loop_numbers_are_the_documented_ones(rows):
-    """Regression guard for the table of docs/models.md (means over 26 letters, measured:
-    DTW HSMM 7.933, GMR 2.485, DMP 0.441, tracker 0.477; end HSMM 36.95, GMR 4.751, DMP 0.792,
-    tracker 0.837), to 2 %.
-    The DMP (mean goal, open loop in time) is the best of the three on both metrics."""
-    got = {
-        k: _mean(rows, k)
-        for k in ("dtw_hsmm", "dtw_gmr", "dtw_dmp", "end_gmr", "end_dmp", "dtw_lqt", "end_lqt")
-    }
-    want = {
-        "dtw_hsmm": 7.933,
-        "dtw_gmr": 2.485,
-        "dtw_dmp": 0.441,
-        "end_gmr": 4.751,
-        "end_dmp": 0.792,
-        "dtw_lqt": 0.477,
-        "end_lqt": 0.837,
-    }
-    for k, w in want.items():
-        assert got[k] == pytest.approx(w, rel=0.02), k
-    assert _mean(rows, "dtw_dmp") < min(_mean(rows, "dtw_hsmm"), _mean(rows, "dtw_gmr"))
-    assert _mean(rows, "end_dmp") < min(_mean(rows, "end_hsmm"), _mean(rows, "end_gmr"))
+def test_closed_loop_ranking_of_the_methods(rows):
+    """The table of docs/models.md as relative claims (means over 26 letters): the DMP (given
+    the time and the mean goal) is the best of DMP, HSMM-GMR and time-free GMR on both metrics;
+    the unfloored HSMM-GMR is better than time-free GMR on the median letter but worse on the
+    mean, because a few letters run away (docs/models.md; measured medians 0.787 vs 1.665,
+    means 7.933 vs 2.485; the three worst letters 138.6, 40.7 and 4.7 of the sum 206.3)."""
+    for metric in ("dtw", "end"):
+        dmp = _mean(rows, f"{metric}_dmp")
+        assert dmp < min(_mean(rows, f"{metric}_hsmm"), _mean(rows, f"{metric}_gmr")), metric
+    med = {k: float(np.median([r[k] for r in rows])) for k in ("dtw_hsmm", "dtw_gmr")}
+    assert med["dtw_hsmm"] < med["dtw_gmr"]
+    assert _mean(rows, "dtw_hsmm") > _mean(rows, "dtw_gmr")
+    # the run-aways dominate its mean: its three worst letters carry more than half the sum
+    worst = sorted(r["dtw_hsmm"] for r in rows)[-3:]
+    assert sum(worst) > 0.5 * sum(r["dtw_hsmm"] for r in rows)
+
+
+#: GOLDEN NUMBERS, not references: the means over 26 letters of `python -m benchmarks.letters`
+#: as measured at the commit of docs/models.md's table (the numbers that table prints).
+#: Regenerate: `OPENBLAS_NUM_THREADS=1 python -m benchmarks.letters` and copy its "mean" row
+#: into this dict and into the table of docs/models.md.
+GOLDEN_MEANS = {
+    "dtw_hsmm": 7.933,
+    "dtw_gmr": 2.485,
+    "dtw_dmp": 0.441,
+    "end_gmr": 4.751,
+    "end_dmp": 0.792,
+    "dtw_lqt": 0.477,
+    "end_lqt": 0.837,
+}
+
+
+def test_golden_closed_loop_means_of_the_docs_table(rows):
+    """GOLDEN NUMBERS (see GOLDEN_MEANS: measured, not derived; regenerate with
+    ``OPENBLAS_NUM_THREADS=1 python -m benchmarks.letters``): the closed-loop means that
+    docs/models.md prints, so that a change of the protocol or the methods does not leave the
+    table behind unnoticed. 2 % is a guard band, not an error estimate: EM fits and closed loops
+    move with rounding between machines and library versions, the unfloored HSMM-GMR's mean
+    (driven by a few diverging letters) most."""
+    for k, w in GOLDEN_MEANS.items():
+        assert _mean(rows, k) == pytest.approx(w, rel=0.02), k
 
 
 def test_tracker_on_letter_c_follows_the_plan_and_returns_after_a_push():
     """``online_tracker`` on 2Dletters' C: the closed-loop path is the tracker's plan (each
-    point the plan's next position from the previous one, its own velocity carried), it ends
-    near the held-out end, and pushed sideways it comes back (the push moves x by 5 units in
-    all; measured on C: DTW 0.453, pushed 1.591 with end error 1.332, HSMM-GMR pushed 1.889 /
-    2.244)."""
-    from benchmarks.letters import final_state, track
+    point the plan's next position from the previous one, its own velocity carried); it
+    follows the held-out demo more closely than HSMM-GMR and time-free GMR, nominal and pushed
+    sideways, and after the push it comes back: its end error is below a quarter of the push
+    (PUSH_STEPS steps of PUSH_STEP, 7.07 units in all). Measured on C: DTW 0.453 (HSMM-GMR
+    0.544, GMR 0.531), pushed 1.591 (1.889, 1.914) with end error 1.332 (2.244, 2.476)."""
+    from benchmarks.letters import PUSH_STEP, PUSH_STEPS, final_state, fit_gmm, integrate, track
 
     demos = load_letter("C")
     train, test = demos[:-1], demos[-1]
     m = fit_hsmm(train)
     fin = final_state(m, train)
-    path = track(m, test[0, :2], test.shape[0], final=fin)
+    x0, ref, n = test[0, :2], test[:, :2], test.shape[0]
+    path = track(m, x0, n, final=fin)
     tr = m.online_tracker([0, 1], [2, 3], DT, final_state=fin)
     for t in range(5):
         np.testing.assert_allclose(tr.step(path[t])[0], path[t + 1], rtol=0, atol=1e-12)
-    assert dtw_mean_distance(path, test[:, :2]) < 0.6
-    pushed = track(m, test[0, :2], test.shape[0], push=True, final=fin)
-    assert dtw_mean_distance(pushed, test[:, :2]) < 1.8
-    assert np.linalg.norm(pushed[-1] - test[-1, :2]) < 1.5
+    gmm = fit_gmm(train)
+    push_size = PUSH_STEPS * float(np.linalg.norm(PUSH_STEP))
+    for push in (False, True):
+        paths = {
+            "lqt": path if not push else track(m, x0, n, push=True, final=fin),
+            "hsmm": integrate(m.online_regressor([0, 1], [2, 3]).step, x0, n, push=push),
+            "gmr": integrate(lambda x: gmm.predict(x[None], [0, 1], [2, 3])[0], x0, n, push=push),
+        }
+        dtw = {k: dtw_mean_distance(p, ref) for k, p in paths.items()}
+        end = {k: float(np.linalg.norm(p[-1] - ref[-1])) for k, p in paths.items()}
+        assert dtw["lqt"] < min(dtw["hsmm"], dtw["gmr"]), (push, dtw)
+        if push:
+            assert end["lqt"] < min(end["hsmm"], end["gmr"]), end
+            assert end["lqt"] < 0.25 * push_size, end
 
 
 def test_tracker_under_the_push_all_letters(rows):
