@@ -231,7 +231,8 @@ def success_figure(task: str, results):
             xi,
             r,
             color=st["color"],
-            hatch=HATCHES.get(c.partition("-")[2], ""),
+            # the last variant names the hatch: 3-lqt-hold is a hold ("//") like 3-hold
+            hatch=HATCHES.get(c.rpartition("-")[2] if "-" in c else "", ""),
             edgecolor="k",
             lw=0.5,
         )
