@@ -192,20 +192,33 @@ def _fake(n_joints: int):
 
 
 def _check_figure(fig) -> None:
-    """Every visible panel with two or more labelled lines has a legend; the suptitle and the
-    legends lie inside the figure."""
+    """Every visible panel with two or more labelled lines has a legend, its own or a figure
+    legend that names each of its lines (figs. 6, 7 and 9: one legend below the panels); the
+    suptitle and the legends lie inside the figure."""
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     box = fig.bbox
+    fig_labels = {t.get_text() for leg in fig.legends for t in leg.get_texts()}
+    for leg in fig.legends:
+        e = leg.get_window_extent(renderer)
+        assert box.x0 - 1 <= e.x0 and box.y0 - 1 <= e.y0 and e.x1 <= box.x1 + 1
     for ax in fig.axes:
         if not ax.get_visible():
             continue
         labelled = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
         if len(labelled) >= 2 or ax.patches:
             leg = ax.get_legend()
-            assert leg is not None, ax.get_title()
+            if leg is None:
+                names = {ln.get_label() for ln in labelled}
+                assert names and names <= fig_labels, (ax.get_title(), names, fig_labels)
+                continue
             e = leg.get_window_extent(renderer)
             assert e.x1 <= box.x1 + 1 and e.y1 <= box.y1 + 1
+    # and no legend over the data of any panel (tests/experiments/test_figures.py's measure)
+    from tests.experiments.test_figures import measure
+
+    for leg in measure(fig)["legends"]:
+        assert not leg["overlaps"] and leg["inside"], leg
     title = fig._suptitle
     e = title.get_window_extent(renderer)
     assert box.x0 - 1 <= e.x0 and e.x1 <= box.x1 + 1 and e.y1 <= box.y1 + 1, (e, box)
