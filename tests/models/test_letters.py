@@ -174,6 +174,8 @@ GOLDEN_MEANS = {
     "end_dmp": 0.792,
     "dtw_lqt": 0.477,
     "end_lqt": 0.837,
+    "dtw_lqt_ess": 0.497,
+    "end_lqt_ess": 0.820,
 }
 
 
@@ -226,32 +228,39 @@ def test_tracker_under_the_push_all_letters(rows):
     """Acceptance (issue 19): pushed sideways (+0.5 / -0.5 a step for 10 steps at 30 % of the
     motion), the tracker (H and R by its rule) keeps mean end error <= 1.5 and DTW <= 1.2, far
     below HSMM-GMR's. Measured means: tracker DTW 0.988 / end 0.991; HSMM-GMR 5.000 / 9.484,
-    its contracting gains 2.590 / 4.867, time-free GMR 3.632 / 6.074."""
-    assert _mean(rows, "end_lqt_push") <= 1.5
-    assert _mean(rows, "dtw_lqt_push") <= 1.2
-    for other in ("hsmm", "hsmm_c", "gmr"):
-        assert _mean(rows, "dtw_lqt_push") < 0.5 * _mean(rows, f"dtw_{other}_push"), other
-        assert _mean(rows, "end_lqt_push") < 0.5 * _mean(rows, f"end_{other}_push"), other
+    its contracting gains 2.590 / 4.867, time-free GMR 3.632 / 6.074; with the skills'
+    evidence weight (``lqt_ess``) 0.992 / 0.948."""
+    for lqt in ("lqt", "lqt_ess"):
+        assert _mean(rows, f"end_{lqt}_push") <= 1.5, lqt
+        assert _mean(rows, f"dtw_{lqt}_push") <= 1.2, lqt
+        for other in ("hsmm", "hsmm_c", "gmr"):
+            assert _mean(rows, f"dtw_{lqt}_push") < 0.5 * _mean(rows, f"dtw_{other}_push"), other
+            assert _mean(rows, f"end_{lqt}_push") < 0.5 * _mean(rows, f"end_{other}_push"), other
 
 
 def test_tracker_is_the_best_position_driven_reproduction(rows):
     """Nominal closed loop: the tracker beats every HSMM-GMR variant and time-free GMR on both
     means (measured DTW 0.477 / end 0.837 against the floored HSMM-GMR's 0.768 / 1.908, the
-    contracting gains' 1.007 / 3.296, GMR's 2.482 / 4.752)."""
-    for other in ("hsmm", "hsmm_floor", "hsmm_floorx", "hsmm_c", "gmr"):
-        assert _mean(rows, "dtw_lqt") < _mean(rows, f"dtw_{other}"), other
-        assert _mean(rows, "end_lqt") < _mean(rows, f"end_{other}"), other
+    contracting gains' 1.007 / 3.296, GMR's 2.482 / 4.752); the same with the skills' evidence
+    weight (``lqt_ess``, 0.497 / 0.820)."""
+    for lqt in ("lqt", "lqt_ess"):
+        for other in ("hsmm", "hsmm_floor", "hsmm_floorx", "hsmm_c", "gmr"):
+            assert _mean(rows, f"dtw_{lqt}") < _mean(rows, f"dtw_{other}"), (lqt, other)
+            assert _mean(rows, f"end_{lqt}") < _mean(rows, f"end_{other}"), (lqt, other)
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: the tracker's mean DTW 0.477 and end error 0.837 stay above the DMP's "
-    "0.441 / 0.792 (the DMP is given the time and the mean goal; medians 0.460 / 0.809 vs "
-    "0.436 / 0.637); see docs/models.md",
+    reason="measured: the tracker's mean DTW 0.477 and end error 0.837 (0.497 / 0.820 with the "
+    "skills' evidence weight) stay above the DMP's 0.441 / 0.792 (the DMP is given the time "
+    "and the mean goal; medians 0.460 / 0.809 vs 0.436 / 0.637); see docs/models.md",
 )
 def test_tracker_matches_the_dmp(rows):
     """Acceptance item of issue 19: the tracker with its rule-chosen H and R at or below the
     DMP's mean DTW and end error. Not met (xfail reason); strict, so that it fails the day it
     passes."""
-    assert _mean(rows, "dtw_lqt") <= _mean(rows, "dtw_dmp")
-    assert _mean(rows, "end_lqt") <= _mean(rows, "end_dmp")
+    assert any(
+        _mean(rows, f"dtw_{lqt}") <= _mean(rows, "dtw_dmp")
+        and _mean(rows, f"end_{lqt}") <= _mean(rows, "end_dmp")
+        for lqt in ("lqt", "lqt_ess")
+    )
