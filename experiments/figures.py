@@ -34,7 +34,7 @@ COLORS = {"1": "k", "const": "C5", "2a": "C0", "2b": "C2", "3": "C3", "4": "C1",
 #: Line style of a variant suffix (a base condition's lines are solid, condition 4's dashed).
 LINESTYLES = {"": "-", "low": "-.", "hold": ":"}
 #: Bar hatch of a variant (success_rates.png).
-HATCHES = {"": "", "low": "..", "hold": "//"}
+HATCHES = {"": "", "low": "..", "lqt": "--", "hold": "//"}
 DEMO_COLOR = "0.65"
 
 
@@ -231,8 +231,8 @@ def success_figure(task: str, results):
             xi,
             r,
             color=st["color"],
-            # the last variant names the hatch: 3-lqt-hold is a hold ("//") like 3-hold
-            hatch=HATCHES.get(c.rpartition("-")[2] if "-" in c else "", ""),
+            # every variant adds its hatch: 3-lqt-hold is the tracker ("--") and a hold ("//")
+            hatch="".join(HATCHES.get(v, "") for v in c.split("-")[1:]),
             edgecolor="k",
             lw=0.5,
         )

@@ -76,6 +76,7 @@ PERTURBATION = {"button": "button 5 mm lower", "box": "box 2 cm closer"}
 VARIANTS = {
     "1xN": "1 at N x the gains",
     "-low": "button 5 mm lower",
+    "-lqt": "the tracking reproduction (predicted states + receding-horizon LQT) for eq. 20",
     "-hold": "end-effector held 0.5-1.5 s",
 }
 #: Significant digits of the floats written to results.json and the CSV tables (a measured
@@ -92,8 +93,9 @@ def short_description(name: str, task: str = "button") -> str:
         text = f"3, {PERTURBATION.get(task, 'scene perturbed')}"
     else:
         text = SHORT.get(base, base)
-    if suffix in ("low", "hold"):
-        text += ", " + VARIANTS["-" + suffix]
+    for part in suffix.split("-") if suffix else ():
+        if "-" + part in VARIANTS:
+            text += ", " + VARIANTS["-" + part]
     return text
 
 
@@ -109,8 +111,8 @@ def legend_entries(names: Sequence[str], task: str = "button") -> list[tuple[str
             kinds.add("1xN")
         elif base not in {code for code, _ in out}:
             out.append((base, short_description(base, task)))
-        if suffix:
-            kinds.add("-" + suffix)
+        for part in suffix.split("-") if suffix else ():
+            kinds.add("-" + part)
     return out + [(k, v) for k, v in VARIANTS.items() if k in kinds]
 
 
