@@ -89,6 +89,9 @@ class StudyConfig:
         bad = [c for c in cfg.conditions if c not in CONDITIONS]
         if bad:
             raise ValueError(f"unknown condition(s) {bad}; valid: {CONDITIONS}")
+        # the session's own checks (n_segments >= 3, the variant) before any work: the CLI
+        # turns them into a usage error instead of a traceback from a worker
+        cfg.session()
         return cfg
 
     def session(self) -> SessionConfig:

@@ -58,6 +58,19 @@ def test_bad_configuration_raises_naming_it():
         SessionConfig(rls_settle_s=1.0)  # the 1-D hold is 1 s: the window would be empty
 
 
+@pytest.mark.parametrize("task", ["1d", "3d"])
+def test_cli_refuses_too_few_segments_with_a_usage_error(task, tmp_path, capsys):
+    """``--segments 2`` is a usage error (exit 2, the option named) before any session runs,
+    not a traceback from a worker."""
+    from experiments.cooperative_holding import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--task", task, "--segments", "2", "--quick", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    assert "n_segments must be >= 3, got 2" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_task_error_agent_uses_the_hold_window_and_steps_once_per_segment():
     """Condition 6's wiring: ticks from t_target + rls_settle_s to the segment's end feed the
     learner the error to the segment's target; one step at each segment's end."""
