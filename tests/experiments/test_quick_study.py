@@ -180,7 +180,38 @@ def test_jobs_2_gives_the_results_of_jobs_1(button_runs):
 
 
 @pytest.mark.slow
-def test_box_quick(tmp_path):
+def _check_table_writer(button_json: Path, box_json: Path, tmp: Path) -> None:
+    """docs/make_experiment_tables.py on two studies' results.json: it rewrites exactly the
+    four BEGIN/END TABLES blocks of a copy of docs/experiments.md (run line with the commit,
+    the paper's rows without the tracker's, the tracking rows with their paired tests), leaves
+    the rest of the page as it was, and refuses swapped files (exit 2)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mt", ROOT / "docs" / "make_experiment_tables.py")
+    mt = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mt)
+    doc = tmp / "experiments.md"
+    text = (ROOT / "docs" / "experiments.md").read_text()
+    doc.write_text(text)
+    args = [str(button_json), str(box_json), "--doc", str(doc), "--commit", "abc1234"]
+    assert mt.main([*args, "--machine", "test VM"]) == 0
+    new = doc.read_text()
+    pat = re.compile(r"<!-- BEGIN TABLES (\S+) -->\n(.*?)\n<!-- END TABLES \1 -->", re.S)
+    blocks = dict(pat.findall(new))
+    assert sorted(blocks) == ["box-paper", "box-tracking", "button-paper", "button-tracking"]
+    for tag, body in blocks.items():
+        assert "Run: commit abc1234, test VM." in body, tag
+        rows = [ln.split("|")[1].strip() for ln in body.splitlines() if ln.startswith("| ")]
+        if tag.endswith("paper"):
+            assert "3" in rows and not any("lqt" in r for r in rows), (tag, rows)
+        else:
+            assert "3-lqt" in rows and "3" in rows, (tag, rows)
+    assert pat.sub("", new) == pat.sub("", text)  # nothing outside the blocks changed
+    assert mt.main([*args, "--machine", "test VM", "--check"]) == 0
+    assert mt.main([str(box_json), str(button_json), "--doc", str(doc)]) == 2
+
+
+def test_box_quick(tmp_path, button_runs):
     """The box's --quick run (2 demonstrations, 2 trials, small models; ~10 s) as a user runs
     it: the files, tables and printed rows agree (check_consistency), and the results say
     what the box study claims. Bounds from the task's geometry (BoxTask): the box starts
@@ -251,6 +282,8 @@ def test_box_quick(tmp_path):
     ours = float(row3.split()[1])
     assert ours == pytest.approx(conds["3"]["rmse_position_m"], abs=5e-5)
     assert re.search(r"\|\s+0\.0156 ", row3) and "0.0156" not in table2.replace(row3, "")
+    # the docs' table writer on this run and the button's
+    _check_table_writer(button_runs["2"][0] / "results.json", tmp_path / "results.json", tmp_path)
 
 
 def test_cli_arguments(capsys):
