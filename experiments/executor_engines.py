@@ -243,8 +243,17 @@ class ProcessExecutor:
         Path(shared.payload).unlink(missing_ok=True)
 
     def submit(self, fn: Callable, *args: Any, shared: Shared | None = None) -> cf.Future:
-        # the pool spawns its processes on demand, inside submit
-        with _sigint_ignored():
+        # The pool spawns its processes on demand, inside submit: SIGINT is ignored there
+        # until all of them run. Not after: an ignored SIGINT is dropped, and a sweep or study
+        # that submits a cell's rollouts in a burst spends much of its time inside submit, so
+        # a Ctrl-C at that moment was lost and the run went on to the end (measured: the
+        # sweep's Ctrl-C test, 1 of 2 full CI runs on a fast host). Once n_workers processes
+        # run, submit spawns none (a dead worker breaks the pool instead of being replaced).
+        procs = getattr(self._ex, "_processes", None)
+        if procs is None or len(procs) < self.n_workers:
+            with _sigint_ignored():
+                f = self._ex.submit(_call, fn, args, shared, self._setup)
+        else:
             f = self._ex.submit(_call, fn, args, shared, self._setup)
         self._futures.append(f)
         return f

@@ -416,3 +416,30 @@ def test_ray_cluster_gives_the_results_of_one_process_cooperative_holding(tmp_pa
     for table in ("conditions.csv", "learning_curve.csv"):  # trials.csv has the wall times
         ray_table = (tmp_path / "ray" / table).read_text()
         assert ray_table == (tmp_path / "process1" / table).read_text(), table
+
+
+def test_a_ctrl_c_during_a_submit_is_not_lost():
+    """A SIGINT that arrives while the process pool's submit runs, once all its workers run,
+    raises KeyboardInterrupt as soon as submit returns: it is not dropped. (SIGINT used to be
+    ignored around every submit, for the workers spawned there; a sweep submits a cell's
+    rollouts in a burst, and a Ctrl-C in that burst was lost: the run went on to the end.)"""
+    from experiments.executor_engines import ProcessExecutor
+
+    ex = ProcessExecutor(2)
+    real = ex._ex.submit
+    try:
+        first = [ex.submit(int, "7") for _ in range(2)]  # spawns both workers
+        assert [f.result(timeout=120) for f in first] == [7, 7]
+
+        def submit_interrupted(*a, **k):
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, inside the pool's submit
+            return real(*a, **k)
+
+        ex._ex.submit = submit_interrupted
+        with pytest.raises(KeyboardInterrupt):
+            ex.submit(int, "8")
+            for _ in range(200):  # the handler runs at the next bytecodes
+                time.sleep(0.005)
+    finally:
+        ex._ex.submit = real
+        ex.close()
