@@ -149,7 +149,15 @@ def default_evidence_weight(
         for s, a, n in zip(seg.states, seg.starts, seg.durations, strict=True):
             L = np.linalg.cholesky(p.covs[s][np.ix_(dims, dims)])
             res.append(np.linalg.solve(L, (x[a : a + n][:, dims] - p.means[s, dims]).T).T)
-    return float(min(1.0, 1.0 / integrated_autocorrelation_time(res)))
+    try:
+        tau = integrated_autocorrelation_time(res)
+    except ValueError as exc:
+        raise ValueError(
+            f"sequences: cannot measure the evidence weight ({exc}); every decoded segment "
+            "has fewer than 2 samples or no spread: train on longer demonstrations, or pass "
+            "evidence_weight explicitly"
+        ) from None
+    return float(min(1.0, 1.0 / tau))
 
 
 class OnlineTracker:

@@ -233,6 +233,8 @@ def test_default_evidence_weight_sampled_and_real():
     data, _ = m.sample(30, rng=5, length=200)
     beta = default_evidence_weight(m, data, np.array([0, 1]))
     assert 0.85 <= beta <= 1.0
+    with pytest.raises(ValueError, match="cannot measure the evidence weight"):
+        default_evidence_weight(m, [data[0][:1]], np.array([0, 1]))
     if not LETTERS.is_dir():
         pytest.fail(f"{LETTERS}: the 2Dletters data (../shared/data) is missing")
     from benchmarks.letters import fit_hsmm, load_letter
