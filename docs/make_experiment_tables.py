@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from anywhere: this checkout's experiments
+    sys.path.insert(0, str(ROOT))
 DOC = ROOT / "docs" / "experiments.md"
 TRACKING = ("3", "4", "3-lqt", "4-lqt", "2a-hold", "2b-hold", "3-hold", "3-lqt-hold")
 COMMANDS = {
@@ -49,7 +51,6 @@ def _name(row: str) -> str:
 
 def tables(results: dict, part: str) -> str:
     """The markdown of one block's tables (``part``: "paper" or "tracking")."""
-    sys.path.insert(0, str(ROOT))
     from experiments.report import markdown_summary
 
     ch, rows, ph, pairs = _split(markdown_summary(results))

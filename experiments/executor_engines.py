@@ -8,6 +8,7 @@ worker, the cache of shared values, the call of one task). Moved out of
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import itertools
 import os
 import pickle
@@ -250,10 +251,8 @@ class ProcessExecutor:
         # sweep's Ctrl-C test, 1 of 2 full CI runs on a fast host). Once n_workers processes
         # run, submit spawns none (a dead worker breaks the pool instead of being replaced).
         procs = getattr(self._ex, "_processes", None)
-        if procs is None or len(procs) < self.n_workers:
-            with _sigint_ignored():
-                f = self._ex.submit(_call, fn, args, shared, self._setup)
-        else:
+        spawning = procs is None or len(procs) < self.n_workers
+        with _sigint_ignored() if spawning else contextlib.nullcontext():
             f = self._ex.submit(_call, fn, args, shared, self._setup)
         self._futures.append(f)
         return f
